@@ -1,0 +1,43 @@
+"""Core: the error root, declared parameter constraints, config loading, optional-dependency gate."""
+
+from workbench.core.config import config_from_mapping, config_hash, config_to_dict, load_config
+from workbench.core.deps import require
+from workbench.core.errors import (
+    AnalysisError,
+    BagError,
+    ConfigError,
+    DecodeError,
+    FeatureError,
+    LabelError,
+    ReplayError,
+    ReportError,
+    SimError,
+    StoreError,
+    UsageError,
+    WorkbenchError,
+)
+from workbench.core.params import Interval, OneOf, check_param, validate_dataclass
+
+__all__ = [
+    "AnalysisError",
+    "BagError",
+    "ConfigError",
+    "DecodeError",
+    "FeatureError",
+    "Interval",
+    "LabelError",
+    "OneOf",
+    "ReplayError",
+    "ReportError",
+    "SimError",
+    "StoreError",
+    "UsageError",
+    "WorkbenchError",
+    "check_param",
+    "config_from_mapping",
+    "config_hash",
+    "config_to_dict",
+    "load_config",
+    "require",
+    "validate_dataclass",
+]

@@ -1,0 +1,80 @@
+"""Plain types shared by every bag reader: connections, raw messages, summaries and file health."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+__all__ = ["BagFormat", "BagSummary", "Connection", "Health", "RawMessage"]
+
+BagFormat = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"]
+"""``ros1``: rosbag v2.0 file; ``ros2-sqlite3`` / ``ros2-mcap``: rosbag2 storage (directory with
+metadata.yaml, or a bare storage file); ``mcap``: an MCAP file not written by rosbag2."""
+
+
+@dataclass(frozen=True, slots=True)
+class Connection:
+    """One topic stream in a bag (a bag may have several connections per topic).
+
+    ``msgtype`` is normalised to ``pkg/msg/Type`` for ROS 1 and ROS 2 alike. ``encoding`` is the
+    payload serialisation: ``"ros1"`` or ``"cdr"``. ``msgdef`` is the message definition embedded in
+    the bag (empty when the bag carries none) in ``msgdef_format`` (``"ros1msg"``, ``"ros2msg"``,
+    ``"ros2idl"`` or ``""``). ``n_announced`` is the count the bag's index or metadata promises
+    (``None`` when the bag does not say).
+    """
+
+    id: int
+    topic: str
+    msgtype: str
+    encoding: str
+    msgdef: str = ""
+    msgdef_format: str = ""
+    digest: str = ""
+    n_announced: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    """One message as stored: its connection, log time (integer ns) and serialised payload."""
+
+    connection: Connection
+    log_time_ns: int
+    data: memoryview | bytes
+
+
+@dataclass(slots=True)
+class Health:
+    """What went wrong while reading one input, filled in as reading goes on.
+
+    ``damaged`` means the file could only be read in part (exit status 3 territory); ``warnings``
+    are one-line, human-readable notes (skipped topics, metadata that disagrees with storage, ...).
+    """
+
+    warnings: list[str] = field(default_factory=list)
+    damaged: bool = False
+    n_read: int = 0
+
+    def warn(self, message: str) -> None:
+        if message not in self.warnings:
+            self.warnings.append(message)
+
+    def damage(self, message: str) -> None:
+        self.damaged = True
+        self.warn(message)
+
+
+@dataclass(frozen=True, slots=True)
+class BagSummary:
+    """What a bag says about itself before it is read (from its index or metadata)."""
+
+    path: Path
+    format: BagFormat
+    storage: str
+    compression: str
+    files: tuple[Path, ...]
+    size_bytes: int
+    start_ns: int | None
+    end_ns: int | None
+    n_announced: int | None
+    library: str = ""
