@@ -100,6 +100,11 @@ def _coerce(tp: Any, value: Any, where: str, key: str) -> Any:
             except ConfigError as err:
                 errors.append(str(err))
         raise ConfigError(errors[0] if errors else f"{where}: bad value for {key!r}")
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: {key!r} must be a table; got {value!r}")
+        kt, vt = typing.get_args(tp)
+        return {_coerce(kt, k, where, key): _coerce(vt, v, where, f"{key}.{k}") for k, v in value.items()}
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise ConfigError(f"{where}: {key!r} must be a list; got {value!r}")

@@ -1,5 +1,60 @@
-"""decode: raw message bytes -> typed records (PointCloud, Wrench, Transform, Pose)."""
+"""decode: raw message bytes -> typed records (PointCloud, Wrench, Transform, Pose).
 
+``MessageTypes`` is built per bag from its connections; ``decoder_for(msgtype)`` picks the decoder
+for a message type; ``TransformBuffer`` answers frame lookups from decoded ``/tf`` records.
+"""
+
+from workbench.decode.message_types import DEFAULT_STORES, MessageTypes, normalize_msgtype
+from workbench.decode.pointcloud2 import (
+    POINTFIELD_DTYPES,
+    PointFieldSpec,
+    decode_pointcloud2,
+    pointcloud_from_buffer,
+    pointcloud_from_ros,
+)
+from workbench.decode.pose import decode_pose, pose_from_ros
 from workbench.decode.records import PointCloud, Pose, TimeSource, Transform, Wrench
+from workbench.decode.registry import DECODED_TYPES, DECODERS, Decoded, Decoder, decoder_for
+from workbench.decode.stamp import resolve_stamp, stamp_to_ns
+from workbench.decode.tf import (
+    TransformBuffer,
+    decode_tf,
+    invert_transform,
+    quaternion_to_matrix,
+    slerp,
+    transform_to_matrix,
+)
+from workbench.decode.wrench import decode_wrench, wrench_from_ros
 
-__all__ = ["PointCloud", "Pose", "TimeSource", "Transform", "Wrench"]
+__all__ = [
+    "DECODED_TYPES",
+    "DECODERS",
+    "DEFAULT_STORES",
+    "POINTFIELD_DTYPES",
+    "Decoded",
+    "Decoder",
+    "MessageTypes",
+    "PointCloud",
+    "PointFieldSpec",
+    "Pose",
+    "TimeSource",
+    "Transform",
+    "TransformBuffer",
+    "Wrench",
+    "decode_pointcloud2",
+    "decode_pose",
+    "decode_tf",
+    "decode_wrench",
+    "decoder_for",
+    "invert_transform",
+    "normalize_msgtype",
+    "pointcloud_from_buffer",
+    "pointcloud_from_ros",
+    "pose_from_ros",
+    "quaternion_to_matrix",
+    "resolve_stamp",
+    "slerp",
+    "stamp_to_ns",
+    "transform_to_matrix",
+    "wrench_from_ros",
+]

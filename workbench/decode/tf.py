@@ -1,0 +1,281 @@
+"""``/tf`` and ``/tf_static``: decoding TF messages, and a transform tree to look frames up in.
+
+Quaternions are ``(x, y, z, w)`` as in ROS. A transform record maps points of its child frame into
+its parent frame; :meth:`TransformBuffer.lookup` composes such records along the tree.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import numpy as np
+import numpy.typing as npt
+
+from workbench.core.errors import DecodeError
+from workbench.decode.message_types import MessageTypes
+from workbench.decode.records import Transform
+from workbench.decode.stamp import stamp_to_ns
+from workbench.io.types import RawMessage
+
+__all__ = [
+    "TF_MESSAGE",
+    "TF_MESSAGE_LEGACY",
+    "TransformBuffer",
+    "decode_tf",
+    "invert_transform",
+    "quaternion_to_matrix",
+    "slerp",
+    "transform_to_matrix",
+]
+
+TF_MESSAGE: Final = "tf2_msgs/msg/TFMessage"
+TF_MESSAGE_LEGACY: Final = "tf/msg/tfMessage"
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def _is_static_topic(topic: str) -> bool:
+    return topic.rstrip("/").endswith("tf_static")
+
+
+def decode_tf(msg: RawMessage, types: MessageTypes, static: bool | None = None) -> list[Transform]:
+    """Decode a ``tf2_msgs/msg/TFMessage`` or legacy ``tf/msg/tfMessage`` into its transforms.
+
+    ``static`` marks the records as static transforms; ``None`` decides from the topic name
+    (``/tf_static``). Frame ids are kept as written (legacy bags use a leading ``/``).
+    """
+    conn = msg.connection
+    if conn.msgtype not in {TF_MESSAGE, TF_MESSAGE_LEGACY}:
+        raise DecodeError(
+            f"topic {conn.topic!r}: expected {TF_MESSAGE} or {TF_MESSAGE_LEGACY}, got {conn.msgtype}"
+        )
+    is_static = _is_static_topic(conn.topic) if static is None else static
+    ros: Any = types.deserialize(msg)
+    out = []
+    for ts in ros.transforms:
+        t, q = ts.transform.translation, ts.transform.rotation
+        out.append(
+            Transform(
+                stamp_ns=stamp_to_ns(ts.header.stamp.sec, ts.header.stamp.nanosec),
+                parent_frame=str(ts.header.frame_id),
+                child_frame=str(ts.child_frame_id),
+                translation_m=(float(t.x), float(t.y), float(t.z)),
+                rotation_xyzw=(float(q.x), float(q.y), float(q.z), float(q.w)),
+                static=is_static,
+            )
+        )
+    return out
+
+
+# -- rotation helpers ---------------------------------------------------------------------------
+
+
+def _unit_quaternions(q: npt.ArrayLike) -> FloatArray:
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape[-1:] != (4,):
+        raise DecodeError(f"quaternion must have 4 components (x, y, z, w); got shape {arr.shape}")
+    norm = np.linalg.norm(arr, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
+        raise DecodeError("quaternion is zero or not finite; cannot make a rotation from it")
+    out: FloatArray = arr / norm
+    return out
+
+
+def quaternion_to_matrix(q_xyzw: npt.ArrayLike) -> FloatArray:
+    """Rotation matrices from quaternions ``(x, y, z, w)``: shape (..., 4) -> (..., 3, 3).
+
+    Quaternions are normalised first; a zero or non-finite quaternion raises DecodeError.
+    """
+    q = _unit_quaternions(q_xyzw)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty((*q.shape[:-1], 3, 3), dtype=np.float64)
+    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 1] = 2 * (x * y - z * w)
+    out[..., 0, 2] = 2 * (x * z + y * w)
+    out[..., 1, 0] = 2 * (x * y + z * w)
+    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 2] = 2 * (y * z - x * w)
+    out[..., 2, 0] = 2 * (x * z - y * w)
+    out[..., 2, 1] = 2 * (y * z + x * w)
+    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return out
+
+
+def transform_to_matrix(translation_m: npt.ArrayLike, rotation_xyzw: npt.ArrayLike) -> FloatArray:
+    """A 4x4 homogeneous matrix T with ``p_parent = T @ [p_child, 1]``."""
+    out = np.eye(4)
+    out[:3, :3] = quaternion_to_matrix(rotation_xyzw)
+    out[:3, 3] = np.asarray(translation_m, dtype=np.float64)
+    return out
+
+
+def invert_transform(matrix: npt.ArrayLike) -> FloatArray:
+    """Inverse of a rigid 4x4 transform (uses R^T rather than a general inverse)."""
+    m = np.asarray(matrix, dtype=np.float64)
+    out = np.eye(4)
+    rot_t = m[:3, :3].T
+    out[:3, :3] = rot_t
+    out[:3, 3] = -rot_t @ m[:3, 3]
+    return out
+
+
+def slerp(q0_xyzw: npt.ArrayLike, q1_xyzw: npt.ArrayLike, alpha: float) -> FloatArray:
+    """Spherical linear interpolation between unit quaternions along the shorter arc (alpha in [0, 1])."""
+    q0 = _unit_quaternions(q0_xyzw)
+    q1 = _unit_quaternions(q1_xyzw)
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:  # nearly parallel: linear interpolation is exact enough and stable
+        out = q0 + alpha * (q1 - q0)
+        res: FloatArray = out / np.linalg.norm(out)
+        return res
+    theta = np.arccos(min(dot, 1.0))
+    sin_theta = np.sin(theta)
+    res = (np.sin((1.0 - alpha) * theta) * q0 + np.sin(alpha * theta) * q1) / sin_theta
+    return res  # noqa: RET504 (typed name for mypy)
+
+
+# -- the transform tree -------------------------------------------------------------------------
+
+
+def _frame(name: str) -> str:
+    return name.lstrip("/")
+
+
+@dataclass(slots=True)
+class _Track:
+    """All dynamic samples of one child frame (sorted lazily on first lookup after an add)."""
+
+    stamps: list[int] = field(default_factory=list)
+    parents: list[str] = field(default_factory=list)
+    translations: list[tuple[float, float, float]] = field(default_factory=list)
+    rotations: list[tuple[float, float, float, float]] = field(default_factory=list)
+    dirty: bool = True
+    stamps_a: npt.NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    translations_a: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    rotations_a: FloatArray = field(default_factory=lambda: np.zeros((0, 4)))
+    parents_s: list[str] = field(default_factory=list)
+
+    def sort(self) -> None:
+        order = np.argsort(np.asarray(self.stamps, dtype=np.int64), kind="stable")
+        self.stamps_a = np.asarray(self.stamps, dtype=np.int64)[order]
+        self.translations_a = np.asarray(self.translations, dtype=np.float64)[order]
+        rot = np.asarray(self.rotations, dtype=np.float64)[order]
+        self.rotations_a = rot / np.linalg.norm(rot, axis=1, keepdims=True)
+        self.parents_s = [self.parents[i] for i in order]
+        self.dirty = False
+
+
+class TransformBuffer:
+    """The transform tree of one bag: static and dynamic transforms, looked up at any time.
+
+    Frame ids are compared without a leading ``/`` (legacy tf wrote ``/base_link``). A static
+    transform of a child frame takes precedence over dynamic ones of the same child.
+    """
+
+    def __init__(self, transforms: Iterable[Transform] = ()) -> None:
+        self._static: dict[str, tuple[str, FloatArray]] = {}
+        self._dynamic: dict[str, _Track] = {}
+        self._frames: set[str] = set()
+        self.add_all(transforms)
+
+    def add(self, transform: Transform) -> None:
+        """Add one transform; raises DecodeError for a zero or non-finite rotation or translation."""
+        child, parent = _frame(transform.child_frame), _frame(transform.parent_frame)
+        if child == parent:
+            raise DecodeError(f"transform from frame {child!r} to itself")
+        if not np.all(np.isfinite(transform.translation_m)):
+            raise DecodeError(f"transform {parent!r} -> {child!r} has a non-finite translation")
+        _unit_quaternions(transform.rotation_xyzw)
+        self._frames.update((child, parent))
+        if transform.static:
+            matrix = transform_to_matrix(transform.translation_m, transform.rotation_xyzw)
+            self._static[child] = (parent, matrix)
+            return
+        track = self._dynamic.setdefault(child, _Track())
+        track.stamps.append(int(transform.stamp_ns))
+        track.parents.append(parent)
+        track.translations.append(transform.translation_m)
+        track.rotations.append(transform.rotation_xyzw)
+        track.dirty = True
+
+    def add_all(self, transforms: Iterable[Transform]) -> None:
+        for t in transforms:
+            self.add(t)
+
+    @property
+    def frames(self) -> frozenset[str]:
+        """Every frame id seen, without leading ``/``."""
+        return frozenset(self._frames)
+
+    def _parent_at(self, frame: str, stamp_ns: int) -> tuple[str, FloatArray] | None:
+        static = self._static.get(frame)
+        if static is not None:
+            return static
+        track = self._dynamic.get(frame)
+        if track is None:
+            return None
+        if track.dirty:
+            track.sort()
+        stamps = track.stamps_a
+        i = int(np.searchsorted(stamps, stamp_ns, side="right"))
+        if i == 0:
+            j = 0
+        elif i == len(stamps):
+            j = i - 1
+        else:
+            a, b = i - 1, i
+            if track.parents_s[a] == track.parents_s[b]:
+                alpha = (stamp_ns - int(stamps[a])) / (int(stamps[b]) - int(stamps[a]))
+                trans = track.translations_a[a] + alpha * (track.translations_a[b] - track.translations_a[a])
+                rot = slerp(track.rotations_a[a], track.rotations_a[b], alpha)
+                return track.parents_s[a], transform_to_matrix(trans, rot)
+            j = a if stamp_ns - int(stamps[a]) <= int(stamps[b]) - stamp_ns else b
+        return track.parents_s[j], transform_to_matrix(track.translations_a[j], track.rotations_a[j])
+
+    def _chain(self, frame: str, stamp_ns: int) -> dict[str, FloatArray]:
+        """Ancestors of ``frame`` (itself first) -> T_ancestor_frame, walking up to the root."""
+        out = {frame: np.eye(4)}
+        cur, acc = frame, out[frame]
+        while (step := self._parent_at(cur, stamp_ns)) is not None:
+            parent, t_parent_cur = step
+            if parent in out:
+                raise DecodeError(f"the transform tree has a cycle through frame {parent!r}")
+            acc = t_parent_cur @ acc
+            out[parent] = acc
+            cur = parent
+        return out
+
+    def lookup(self, target_frame: str, source_frame: str, stamp_ns: int) -> FloatArray:
+        """The 4x4 matrix T with ``p_target = T @ [p_source, 1]`` at ``stamp_ns``.
+
+        Dynamic links are interpolated between the two samples around ``stamp_ns`` (translation
+        linearly, rotation by slerp); outside their time range the nearest sample is used.
+        Raises DecodeError when a frame is unknown or the two frames are not connected.
+        """
+        target, source = _frame(target_frame), _frame(source_frame)
+        for name in (target, source):
+            if name not in self._frames:
+                known = ", ".join(sorted(self._frames)[:12]) or "none"
+                raise DecodeError(f"frame {name!r} is not in the transform tree (known: {known})")
+        up_source = self._chain(source, stamp_ns)
+        up_target = self._chain(target, stamp_ns)
+        for ancestor, t_anc_target in up_target.items():
+            t_anc_source = up_source.get(ancestor)
+            if t_anc_source is not None:
+                return invert_transform(t_anc_target) @ t_anc_source
+        raise DecodeError(
+            f"frames {target!r} and {source!r} are not connected in the transform tree (roots "
+            f"{next(reversed(up_target))!r} and {next(reversed(up_source))!r})"
+        )
+
+    def can_transform(self, target_frame: str, source_frame: str, stamp_ns: int) -> bool:
+        """Whether :meth:`lookup` would succeed."""
+        try:
+            self.lookup(target_frame, source_frame, stamp_ns)
+        except DecodeError:
+            return False
+        return True

@@ -1,0 +1,351 @@
+"""Table schemas of the store, each with a version; the JSON schema files are generated from here.
+
+A table's ``version`` changes whenever its columns change; :data:`STORE_SCHEMA_VERSION` changes when
+the layout or any table changes in a way an older reader cannot read. ``scope`` says where a table
+lives: ``"run"`` tables are written once per input (``runs/<run_id>/``), ``"features"`` tables once
+per run and feature config (``features/<config_hash>/<run_id>/``).
+
+Regenerate the committed files with ``python -m workbench.store [OUT_DIR]`` (default
+``schemas/store``, relative to the current directory).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Final, Literal
+
+import pyarrow as pa
+
+from workbench.store import layout
+
+__all__ = [
+    "STORE_SCHEMA_VERSION",
+    "TABLES",
+    "Column",
+    "Scope",
+    "TableSchema",
+    "main",
+    "schema_document",
+    "tables_in_scope",
+    "type_name",
+    "write_schema_files",
+]
+
+STORE_SCHEMA_VERSION: Final = 1
+
+Scope = Literal["run", "features"]
+
+
+@dataclass(frozen=True, slots=True)
+class Column:
+    """One column: Arrow type, whether nulls are allowed, meaning and unit (None when unitless)."""
+
+    name: str
+    type: pa.DataType
+    description: str
+    unit: str | None = None
+    nullable: bool = False
+
+
+@dataclass(frozen=True)
+class TableSchema:
+    """A versioned table: its columns (with meaning and units) and the Arrow schema built from them.
+
+    ``compression`` is the Parquet codec (snappy where write speed matters most, zstd elsewhere);
+    ``dictionary`` lists the string columns stored dictionary-encoded.
+    """
+
+    name: str
+    version: int
+    description: str
+    scope: Scope
+    columns: tuple[Column, ...]
+    compression: Literal["snappy", "zstd"] = "zstd"
+    schema: pa.Schema = field(init=False, repr=False, compare=False)
+    dictionary: tuple[str, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        names = [c.name for c in self.columns]
+        if len(set(names)) != len(names):
+            raise ValueError(f"table {self.name!r} declares a column twice")
+        schema = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c in self.columns])
+        object.__setattr__(self, "schema", schema)
+        strings = tuple(c.name for c in self.columns if pa.types.is_string(c.type))
+        object.__setattr__(self, "dictionary", strings)
+
+    @property
+    def column_names(self) -> list[str]:
+        return [c.name for c in self.columns]
+
+    def column(self, name: str) -> Column:
+        for c in self.columns:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    def empty(self) -> pa.Table:
+        """A table with no rows and exactly this schema."""
+        return self.schema.empty_table()
+
+
+_STR = pa.string()
+_I32 = pa.int32()
+_I64 = pa.int64()
+_F32 = pa.float32()
+_F64 = pa.float64()
+_BOOL = pa.bool_()
+
+_TIME_SOURCE = ("where stamp_ns comes from: 'header' (message header stamp) or 'log' (bag log time, "
+                "used when the header stamp is zero or missing)")
+
+
+def _run_id() -> Column:
+    return Column("run_id", _STR, "content hash of the input the row comes from")
+
+
+def _stamp(what: str = "the sample") -> Column:
+    return Column("stamp_ns", _I64, f"time of {what} (header stamp, else log time), since the Unix epoch",
+                  "ns")
+
+
+def _log_time() -> Column:
+    return Column("log_time_ns", _I64, "time the message was logged into the bag, since the Unix epoch", "ns")
+
+
+def _topic(what: str = "the message") -> Column:
+    return Column("topic", _STR, f"topic of {what}")
+
+
+def _floats(names: str, kind: pa.DataType, description: str, unit: str | None,
+            nullable: bool = False) -> tuple[Column, ...]:
+    return tuple(Column(n, kind, description.format(n=n, axis=n[-1]), unit, nullable) for n in names.split())
+
+
+_RUNS = TableSchema(
+    "runs", 1, "one row per ingested input: where it came from, its extent, what was read and its health",
+    "run",
+    (
+        _run_id(),
+        Column("source_path", _STR, "absolute path of the input as given at ingest"),
+        Column("format", _STR, "input format: 'ros1', 'ros2-sqlite3', 'ros2-mcap' or 'mcap'"),
+        Column("storage", _STR, "storage container ('bag', 'sqlite3', 'mcap'), null when not known",
+               nullable=True),
+        Column("compression", _STR, "chunk or file compression ('none', 'lz4', 'zstd', 'bz2'), null when "
+                                    "not known", nullable=True),
+        Column("size_bytes", _I64, "size of the input on disk (all files of a rosbag2 directory)", "bytes"),
+        Column("start_ns", _I64, "log time of the first message, since the Unix epoch; null when empty",
+               "ns", nullable=True),
+        Column("end_ns", _I64, "log time of the last message, since the Unix epoch; null when empty", "ns",
+               nullable=True),
+        Column("duration_s", _F64, "end_ns - start_ns in seconds (null when empty)", "s", nullable=True),
+        Column("n_messages_announced", _I64, "message count the bag's index or metadata promises; null when "
+                                             "it does not say", nullable=True),
+        Column("n_messages_read", _I64, "messages actually read"),
+        Column("n_frames", _I64, "point-cloud frames stored in the frames table"),
+        Column("n_wrench", _I64, "wrench samples stored in the wrench table"),
+        Column("health", _STR, "'ok', 'warnings' (read fully, see warnings) or 'damaged' (read in part)"),
+        Column("warnings", pa.list_(_STR), "one-line data-quality notes collected while reading"),
+        Column("ingested_at_ns", _I64, "wall-clock time of the ingest, since the Unix epoch", "ns"),
+        Column("workbench_version", _STR, "workbench package version that wrote the run"),
+        Column("config_json", _STR, "effective ingest config as JSON"),
+        Column("features_config_hash", _STR, "hash of the feature config computed at ingest; null when no "
+                                             "features were computed", nullable=True),
+    ),
+)
+
+_TOPICS = TableSchema(
+    "topics", 1, "one row per topic of an input: type, counts, time source and whether it was used", "run",
+    (
+        _run_id(),
+        _topic("the stream"),
+        Column("msgtype", _STR, "message type, normalised to pkg/msg/Type"),
+        Column("n_messages", _I64, "messages read on this topic"),
+        Column("n_announced", _I64, "messages the bag announces for this topic; null when it does not say",
+               nullable=True),
+        Column("time_source", _STR, "'header', 'log' or 'mixed' for the stored stamps; null when no message "
+                                    "was decoded", nullable=True),
+        Column("selected", _BOOL, "whether the ingest config selected this topic"),
+        Column("decodable", _BOOL, "whether the workbench has a decoder for msgtype"),
+        Column("note", _STR, "why a topic was skipped or what went wrong; null when nothing to say",
+               nullable=True),
+    ),
+)
+
+_FRAMES = TableSchema(
+    "frames", 1, "one row per point-cloud message: time, size and bounding box of the valid points", "run",
+    (
+        _run_id(),
+        Column("frame_index", _I32, "0-based index of the frame within its topic, in time order"),
+        _stamp("the frame"),
+        _log_time(),
+        Column("time_source", _STR, _TIME_SOURCE),
+        _topic("the cloud"),
+        Column("frame_id", _STR, "coordinate frame of the points (header.frame_id)"),
+        Column("width", _I32, "PointCloud2 width (points per row)"),
+        Column("height", _I32, "PointCloud2 height (rows; 1 for unorganised clouds)"),
+        Column("n_points", _I64, "points in the message (width * height)"),
+        Column("n_valid", _I64, "points with finite x, y, z"),
+        *_floats("x_min x_max y_min y_max z_min z_max", _F32,
+                 "{n} of the valid points' {axis} coordinate in frame_id; null when no point is valid", "m",
+                 nullable=True),
+    ),
+    compression="snappy",
+)
+
+_WRENCH = TableSchema(
+    "wrench", 1, "one row per force-torque sample", "run",
+    (
+        _run_id(),
+        _stamp(),
+        _log_time(),
+        _topic("the sample"),
+        Column("frame_id", _STR, "coordinate frame of the sensor (header.frame_id; '' when absent)"),
+        *_floats("fx fy fz", _F64, "force along {axis} in frame_id", "N"),
+        *_floats("tx ty tz", _F64, "torque about {axis} in frame_id", "N m"),
+    ),
+    compression="snappy",
+)
+
+_CLOUDS = TableSchema(
+    "clouds", 1, "downsampled copy of each point-cloud frame for viewing, one row per kept point", "run",
+    (
+        _run_id(),
+        _topic("the cloud"),
+        Column("frame_index", _I32, "frame_index of the frame in the frames table"),
+        _stamp("the frame"),
+        *_floats("x y z", _F32, "{axis} coordinate of the point in the cloud's frame_id", "m"),
+    ),
+)
+
+_TF = TableSchema(
+    "tf", 1, "one row per transform from /tf and /tf_static", "run",
+    (
+        _run_id(),
+        _stamp("the transform"),
+        Column("parent_frame", _STR, "frame the transform maps into (header.frame_id)"),
+        Column("child_frame", _STR, "frame the transform maps from (child_frame_id)"),
+        Column("static", _BOOL, "true for /tf_static"),
+        *_floats("tx ty tz", _F64, "translation along {axis} of child in parent", "m"),
+        *_floats("qx qy qz qw", _F64, "rotation quaternion component {axis} (unit quaternion)", None),
+    ),
+)
+
+_POSES = TableSchema(
+    "poses", 1, "one row per pose sample (PoseStamped, Odometry and the like)", "run",
+    (
+        _run_id(),
+        _topic("the pose"),
+        _stamp("the pose"),
+        Column("frame_id", _STR, "frame the pose is expressed in (header.frame_id)"),
+        *_floats("px py pz", _F64, "position {axis} in frame_id", "m"),
+        *_floats("qx qy qz qw", _F64, "orientation quaternion component {axis} (unit quaternion)", None),
+    ),
+)
+
+_OBSTACLES = TableSchema(
+    "obstacles", 1, "one row per obstacle (point cluster) found in a frame by the perception features",
+    "features",
+    (
+        _run_id(),
+        _stamp("the frame"),
+        Column("frame_index", _I32, "frame_index of the frame in the frames table"),
+        _topic("the cloud"),
+        Column("obstacle", _I32, "0-based index of the obstacle within its frame"),
+        Column("is_target", _BOOL, "whether this obstacle is the rock being pushed in this frame"),
+        *_floats("cx cy cz", _F64, "obstacle centre {axis} in the cloud's (rotated) frame", "m"),
+        *_floats("dx dy dz", _F64, "obstacle extent along {axis} (bounding-box size)", "m"),
+        Column("volume_m3", _F64, "obstacle volume", "m^3"),
+        Column("shape_rms", _F64, "RMS residual of the ellipsoid fit to the obstacle's points (NaN when "
+                                  "the fit is degenerate)"),
+        Column("shape_score", _F64, "shape feature derived from the ellipsoid fit (see the features "
+                                    "config)"),
+        Column("n_points", _I32, "points in the obstacle's cluster"),
+        Column("n_surface", _I32, "ground points around the obstacle used for the surface features"),
+        *_floats("nx ny nz", _F64, "mean unit normal of the surrounding ground, component {axis}", None),
+        Column("theta_rad", _F64, "mean angle between the ground normals and the robot's forward axis "
+                                  "(pi/2 on flat ground)", "rad"),
+        Column("slope_rad", _F64, "inclination of the surrounding ground from horizontal", "rad"),
+        Column("g", _F64, "likelihood score g = delta / (V * E) * (1 - theta / pi) (unitless)"),
+        Column("vpp_class", _STR, "VPP class of the obstacle: 'S', 'P' or 'O'"),
+        Column("config_hash", _STR, "hash of the feature config the row was computed with"),
+    ),
+)
+
+TABLES: Final[Mapping[str, TableSchema]] = {
+    t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES)
+}
+"""Every table of the store by name, in the order they are documented."""
+
+
+def tables_in_scope(scope: Scope) -> list[TableSchema]:
+    """The tables written to a unit of ``scope`` ("run" or "features")."""
+    return [t for t in TABLES.values() if t.scope == scope]
+
+
+def type_name(kind: pa.DataType) -> str:
+    """Readable Arrow type name for the schema files: ``int64``, ``list<string>``, ..."""
+    if pa.types.is_list(kind) or pa.types.is_large_list(kind):
+        return f"list<{type_name(kind.value_type)}>"
+    return str(kind)
+
+
+def schema_document(table: TableSchema) -> dict[str, object]:
+    """The JSON-ready description of one table (what ``<table>.v<version>.json`` holds)."""
+    return {
+        "name": table.name,
+        "version": table.version,
+        "description": table.description,
+        "scope": table.scope,
+        "compression": table.compression,
+        "columns": [
+            {"name": c.name, "type": type_name(c.type), "nullable": c.nullable, "unit": c.unit,
+             "description": c.description}
+            for c in table.columns
+        ],
+    }
+
+
+def _store_document() -> dict[str, object]:
+    return {
+        "format": "workbench-store",
+        "schema_version": STORE_SCHEMA_VERSION,
+        "layout": {key: {"path": path, "description": text} for key, (path, text) in layout.LAYOUT.items()},
+        "tables": {t.name: {"version": t.version, "scope": t.scope, "file": f"{t.name}.v{t.version}.json"}
+                   for t in TABLES.values()},
+    }
+
+
+def _dump(doc: Mapping[str, object]) -> str:
+    return json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
+
+
+def write_schema_files(out_dir: Path) -> list[Path]:
+    """Write ``<table>.v<version>.json`` for every table and ``store.v<N>.json``; return their paths.
+
+    Files of older versions already in ``out_dir`` are left alone (they document older stores).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    docs: list[tuple[str, Mapping[str, object]]] = [
+        (f"{t.name}.v{t.version}.json", schema_document(t)) for t in TABLES.values()
+    ]
+    docs.append((f"store.v{STORE_SCHEMA_VERSION}.json", _store_document()))
+    for filename, doc in docs:
+        path = out_dir / filename
+        path.write_text(_dump(doc), encoding="utf-8")
+        written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m workbench.store [OUT_DIR]``: regenerate the schema files."""
+    args = sys.argv[1:] if argv is None else argv
+    out = Path(args[0]) if args else Path("schemas") / "store"
+    for path in write_schema_files(out):
+        sys.stdout.write(f"{path}\n")
+    return 0
