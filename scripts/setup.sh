@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1 chromium chromium-driver poppler-utils)
+# libusb-1.0-0: Open3D needs it at import. Browser and PDF tools join when their tests do.
+SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1)
 missing=()
 for pkg in "${SYSTEM_PACKAGES[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")

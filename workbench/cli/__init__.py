@@ -1,3 +1,5 @@
 """cli: the thin command line on top of :mod:`workbench.app`."""
 
-__all__: list[str] = []
+from workbench.cli.main import app, main
+
+__all__ = ["app", "main"]

@@ -6,11 +6,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["BagFormat", "BagSummary", "Connection", "Health", "RawMessage"]
+__all__ = ["READABLE_ENCODINGS", "BagFormat", "BagSummary", "Connection", "Health", "RawMessage"]
 
 BagFormat = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"]
 """``ros1``: rosbag v2.0 file; ``ros2-sqlite3`` / ``ros2-mcap``: rosbag2 storage (directory with
 metadata.yaml, or a bare storage file); ``mcap``: an MCAP file not written by rosbag2."""
+
+READABLE_ENCODINGS: frozenset[str] = frozenset({"cdr", "ros1"})
+"""Payload serialisations the workbench can decode; connections with another encoding are listed but
+skipped unless asked for explicitly."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,6 +36,11 @@ class Connection:
     msgdef_format: str = ""
     digest: str = ""
     n_announced: int | None = None
+
+    @property
+    def readable(self) -> bool:
+        """Whether the payload encoding is one the workbench decodes (``cdr`` or ``ros1``)."""
+        return self.encoding in READABLE_ENCODINGS
 
 
 @dataclass(frozen=True, slots=True)

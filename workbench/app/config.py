@@ -1,0 +1,62 @@
+"""Use-case configs: frozen dataclasses with defaults in one place, loaded from TOML sections.
+
+A config file may hold several sections, one per use case::
+
+    [ingest]
+    topics = ["/camera/points", "/ft_sensor/wrench"]
+    view_voxel_m = 0.05
+
+    [ingest.time_sources]
+    "/ft_sensor/wrench" = "log"
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from workbench.core import Interval, OneOf, check_param, load_config, validate_dataclass
+
+__all__ = ["DEFAULT_STORE", "IngestConfig", "load_ingest_config"]
+
+DEFAULT_STORE = Path("workbench-store")
+"""Store folder used when neither ``--store`` nor ``WORKBENCH_STORE`` is given."""
+
+TimeSourceChoice = Literal["auto", "header", "log"]
+
+_INGEST_CONSTRAINTS: dict[str, Interval | OneOf] = {
+    "view_voxel_m": Interval(float, 0, None, closed="neither"),
+    "view_max_points": Interval(int, 1, None),
+    "time_source": OneOf(("auto", "header", "log")),
+    "batch_rows": Interval(int, 1, None),
+}
+
+
+@dataclass(frozen=True)
+class IngestConfig:
+    """What ``workbench ingest`` reads and stores.
+
+    ``topics`` empty means every PointCloud2 and WrenchStamped topic (plus ``/tf``, ``/tf_static``
+    and PoseStamped topics, which later stages use). ``time_source`` ``auto`` takes the header stamp
+    and falls back to the log time when the header stamp is zero; ``time_sources`` overrides it per
+    topic. The viewing copy of each cloud is voxel-downsampled at ``view_voxel_m`` and capped at
+    ``view_max_points`` points.
+    """
+
+    topics: tuple[str, ...] = ()
+    time_source: TimeSourceChoice = "auto"
+    time_sources: dict[str, TimeSourceChoice] = field(default_factory=dict)
+    view_voxel_m: float = 0.05
+    view_max_points: int = 4096
+    batch_rows: int = 20_000
+
+    def __post_init__(self) -> None:
+        validate_dataclass(self, _INGEST_CONSTRAINTS)
+        for topic, source in self.time_sources.items():
+            check_param(f"time_sources.{topic}", source, OneOf(("auto", "header", "log")))
+
+
+def load_ingest_config(path: Path | None, overrides: dict[str, Any] | None = None) -> IngestConfig:
+    """Load the ``[ingest]`` section of a TOML file (defaults when ``path`` is None)."""
+    return load_config(IngestConfig, path, overrides, section="ingest")

@@ -1,0 +1,458 @@
+"""The ingest use case: bag files -> decoded records -> store tables, one atomic run per input.
+
+Only this module knows that ingest means io -> decode -> store. Each input is hashed (the run id),
+read once in log-time order, decoded for the selected topics, and streamed into a run writer that
+commits atomically; damaged inputs are read as far as possible and flagged.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from workbench import __version__
+from workbench.app.config import IngestConfig
+from workbench.app.provenance import input_files, package_versions
+from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_to_dict
+from workbench.decode import (
+    MessageTypes,
+    PointCloud,
+    decode_pointcloud2,
+    decode_pose,
+    decode_tf,
+    decode_wrench,
+    resolve_stamp,
+)
+from workbench.features import voxel_downsample
+from workbench.io import Connection, Health, RawMessage, find_bags, open_bag
+from workbench.store import InputKey, RunWriter, Store
+
+__all__ = ["IngestResult", "ingest", "ingest_one", "select_connections"]
+
+Kind = Literal["cloud", "wrench", "tf", "tf_static", "pose"]
+
+KIND_BY_MSGTYPE: dict[str, Kind] = {
+    "sensor_msgs/msg/PointCloud2": "cloud",
+    "geometry_msgs/msg/WrenchStamped": "wrench",
+    "tf2_msgs/msg/TFMessage": "tf",
+    "tf/msg/tfMessage": "tf",
+    "geometry_msgs/msg/PoseStamped": "pose",
+}
+"""Message types that ingest decodes, and what each becomes."""
+
+PRIMARY_KINDS = frozenset({"cloud", "wrench"})
+
+Status = Literal["ingested", "exists", "damaged", "failed"]
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """Outcome for one input: one status line in the CLI."""
+
+    path: Path
+    status: Status
+    run_id: str | None = None
+    message: str = ""
+    n_frames: int = 0
+    n_wrench: int = 0
+    n_read: int = 0
+    n_announced: int | None = None
+    warnings: tuple[str, ...] = ()
+    seconds: float = 0.0
+
+
+def select_connections(connections: Sequence[Connection], config: IngestConfig) -> dict[int, Kind]:
+    """Connection id -> decoded kind, for the topics the config selects.
+
+    With no topics configured: every PointCloud2 and WrenchStamped topic, plus tf and PoseStamped
+    topics (later stages need them). Named topics are taken whatever their type is among the decoded
+    ones; a named topic of another type is an error.
+    """
+    chosen: dict[int, Kind] = {}
+    wanted = set(config.topics)
+    for con in connections:
+        kind = KIND_BY_MSGTYPE.get(con.msgtype)
+        if kind == "tf" and con.topic.rstrip("/").endswith("tf_static"):
+            kind = "tf_static"
+        if wanted:
+            if con.topic not in wanted:
+                continue
+            if kind is None:
+                msg = (f"topic {con.topic!r} has type {con.msgtype}, which ingest cannot decode "
+                       f"(decoded types: {', '.join(sorted(KIND_BY_MSGTYPE))})")
+                raise UsageError(msg)
+        if kind is not None:
+            chosen[con.id] = kind
+    return chosen
+
+
+@dataclass
+class _TopicStats:
+    msgtype: str
+    n_read: int = 0
+    n_announced: int | None = None
+    sources: set[str] = field(default_factory=set)
+
+
+class _RunSink:
+    """Accumulates decoded records in column batches and streams them to the run writer."""
+
+    def __init__(self, writer: RunWriter, run_id: str, config: IngestConfig) -> None:
+        self.writer = writer
+        self.run_id = run_id
+        self.config = config
+        self.frame_rows: dict[str, list[Any]] = defaultdict(list)
+        self.cloud_parts: list[tuple[str, int, int, np.ndarray]] = []
+        self.cloud_points = 0
+        self.wrench_rows: dict[str, list[Any]] = defaultdict(list)
+        self.tf_rows: dict[str, list[Any]] = defaultdict(list)
+        self.pose_rows: dict[str, list[Any]] = defaultdict(list)
+        self.n_frames = 0
+        self.n_wrench = 0
+
+    def stamp(self, topic: str, header_ns: int, log_ns: int) -> tuple[int, str]:
+        choice = self.config.time_sources.get(topic, self.config.time_source)
+        if choice == "header":
+            return header_ns, "header"
+        if choice == "log":
+            return log_ns, "log"
+        return resolve_stamp(header_ns, log_ns)
+
+    def add_cloud(self, msg: RawMessage, cloud: PointCloud) -> str:
+        topic = msg.connection.topic
+        stamp_ns, source = self.stamp(topic, cloud.header_stamp_ns, msg.log_time_ns)
+        rows = self.frame_rows
+        rows["frame_index"].append(self.n_frames)
+        rows["stamp_ns"].append(stamp_ns)
+        rows["log_time_ns"].append(msg.log_time_ns)
+        rows["time_source"].append(source)
+        rows["topic"].append(topic)
+        rows["frame_id"].append(cloud.frame_id)
+        rows["width"].append(cloud.width)
+        rows["height"].append(cloud.height)
+        rows["n_points"].append(cloud.n_points)
+        rows["n_valid"].append(cloud.n_valid)
+        xyz = cloud.xyz
+        if xyz.shape[0]:
+            lo = xyz.min(axis=0)
+            hi = xyz.max(axis=0)
+            bounds: list[float | None] = [float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]),
+                                          float(lo[2]), float(hi[2])]
+            view = voxel_downsample(xyz, self.config.view_voxel_m).centroids.astype(np.float32)
+            if view.shape[0] > self.config.view_max_points:
+                step = -(-view.shape[0] // self.config.view_max_points)
+                view = view[::step]
+            self.cloud_parts.append((topic, self.n_frames, stamp_ns, view))
+            self.cloud_points += view.shape[0]
+        else:
+            bounds = [None] * 6
+        for name, value in zip(("x_min", "x_max", "y_min", "y_max", "z_min", "z_max"), bounds,
+                               strict=True):
+            rows[name].append(value)
+        self.n_frames += 1
+        if len(rows["stamp_ns"]) >= 512:
+            self.flush_frames()
+        if self.cloud_points >= self.config.batch_rows * 8:
+            self.flush_clouds()
+        return source
+
+    def add_wrench(self, msg: RawMessage, topic: str, header_ns: int, frame_id: str,
+                   force: tuple[float, float, float], torque: tuple[float, float, float]) -> str:
+        stamp_ns, source = self.stamp(topic, header_ns, msg.log_time_ns)
+        rows = self.wrench_rows
+        rows["stamp_ns"].append(stamp_ns)
+        rows["log_time_ns"].append(msg.log_time_ns)
+        rows["topic"].append(topic)
+        rows["frame_id"].append(frame_id)
+        for name, value in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*force, *torque), strict=True):
+            rows[name].append(value)
+        self.n_wrench += 1
+        if len(rows["stamp_ns"]) >= self.config.batch_rows:
+            self.flush_wrench()
+        return source
+
+    def _flush(self, table: str, rows: dict[str, list[Any]]) -> None:
+        if not rows or not next(iter(rows.values())):
+            return
+        self.writer.append(table, dict(rows))
+        rows.clear()
+
+    def flush_frames(self) -> None:
+        self._flush("frames", self.frame_rows)
+
+    def flush_wrench(self) -> None:
+        self._flush("wrench", self.wrench_rows)
+
+    def flush_clouds(self) -> None:
+        if not self.cloud_parts:
+            return
+        sizes = [p[3].shape[0] for p in self.cloud_parts]
+        xyz = np.concatenate([p[3] for p in self.cloud_parts])
+        n = xyz.shape[0]
+        self.writer.append("clouds", {
+            "run_id": [self.run_id] * n,
+            "topic": np.repeat(np.array([p[0] for p in self.cloud_parts], dtype=object), sizes),
+            "frame_index": np.repeat(np.array([p[1] for p in self.cloud_parts], dtype=np.int32), sizes),
+            "stamp_ns": np.repeat(np.array([p[2] for p in self.cloud_parts], dtype=np.int64), sizes),
+            "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
+        })
+        self.cloud_parts.clear()
+        self.cloud_points = 0
+
+    def flush_all(self) -> None:
+        self.flush_frames()
+        self.flush_wrench()
+        self.flush_clouds()
+        self._flush("tf", self.tf_rows)
+        self._flush("poses", self.pose_rows)
+
+
+def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
+               progress: Callable[[int], None] | None = None) -> IngestResult:
+    """Ingest one bag input into the store at ``store_root``; never raises for bad input.
+
+    Returns ``failed`` (nothing stored) when the input cannot be opened, ``damaged`` when only part
+    of it could be read (what was read is stored, with the health record), ``exists`` when this
+    exact content is already in the store (``force`` re-ingests it).
+    """
+    t0 = time.perf_counter()
+    try:
+        store = Store.open(store_root, create=True)
+        files = input_files(path)
+        key = InputKey.of(path)
+        run_id = None if force else store.lookup_input(key)
+        if run_id is None:
+            run_id = files.content_hash()
+            store.remember_input(key, run_id)
+        if store.has_run(run_id) and not force:
+            return IngestResult(path, "exists", run_id, "already ingested (use --force to redo)",
+                                seconds=time.perf_counter() - t0)
+        with open_bag(path) as reader:
+            return _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
+                                  progress, t0)
+    except BagError as err:
+        return IngestResult(path, "failed", None, str(err), seconds=time.perf_counter() - t0)
+    except OSError as err:
+        return IngestResult(path, "failed", None, f"{path}: {err.strerror or err}",
+                            seconds=time.perf_counter() - t0)
+
+
+def _ingest_reader(reader: Any, path: Path, store: Store, run_id: str, size_bytes: int,
+                   config: IngestConfig, force: bool, progress: Callable[[int], None] | None,
+                   t0: float) -> IngestResult:
+    connections: tuple[Connection, ...] = reader.connections
+    health: Health = reader.health
+    types = MessageTypes(connections)
+    kinds = select_connections(connections, config)
+    for con_id, reason in types.undecodable.items():
+        con = next(c for c in connections if c.id == con_id)
+        if con_id in kinds:
+            health.warn(f"topic {con.topic} ({con.msgtype}): cannot decode, skipped: {reason}")
+            del kinds[con_id]
+    if not any(k in PRIMARY_KINDS for k in kinds.values()):
+        health.warn("no PointCloud2 or WrenchStamped topic selected in this input")
+
+    stats: dict[str, _TopicStats] = {}
+    for con in connections:
+        st = stats.setdefault(con.topic, _TopicStats(con.msgtype))
+        if con.n_announced is not None:
+            st.n_announced = (st.n_announced or 0) + con.n_announced
+    decode_failures: Counter[str] = Counter()
+
+    with store.begin_run(run_id, force=force) as writer:
+        if writer.already_committed and not force:
+            return IngestResult(path, "exists", run_id, "already ingested (by another process)",
+                                seconds=time.perf_counter() - t0)
+        sink = _RunSink(writer, run_id, config)
+        n_read = 0
+        first_ns: int | None = None
+        last_ns: int | None = None
+        for msg in reader.messages():
+            n_read += 1
+            con = msg.connection
+            st = stats[con.topic]
+            st.n_read += 1
+            if first_ns is None or msg.log_time_ns < first_ns:
+                first_ns = msg.log_time_ns
+            if last_ns is None or msg.log_time_ns > last_ns:
+                last_ns = msg.log_time_ns
+            kind = kinds.get(con.id)
+            if kind is None:
+                continue
+            try:
+                source = _decode_into(sink, types, kind, msg)
+            except DecodeError as err:
+                decode_failures[f"{con.topic}: {err}"] += 1
+                continue
+            if source:
+                st.sources.add(source)
+            if progress is not None and n_read % 2048 == 0:
+                progress(n_read)
+        sink.flush_all()
+        for text, count in decode_failures.items():
+            health.warn(f"{count} message(s) not decoded on {text}")
+
+        n_announced = _announced_total(reader, stats)
+        if n_announced is not None and n_read < n_announced and not health.damaged:
+            health.warn(f"read {n_read} of {n_announced} announced messages")
+        summary = reader.summary
+        start_ns = summary.start_ns if summary.start_ns is not None else first_ns
+        end_ns = summary.end_ns if summary.end_ns is not None else last_ns
+        if first_ns is not None and (start_ns is None or first_ns < start_ns):
+            start_ns = first_ns
+        if last_ns is not None and (end_ns is None or last_ns > end_ns):
+            end_ns = last_ns
+        status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
+        selected_topics = {c.topic for c in connections if c.id in kinds}
+        topic_names = sorted(stats)
+        writer.append("topics", {
+            "run_id": [run_id] * len(topic_names),
+            "topic": topic_names,
+            "msgtype": [stats[t].msgtype for t in topic_names],
+            "n_messages": [stats[t].n_read for t in topic_names],
+            "n_announced": [stats[t].n_announced for t in topic_names],
+            "time_source": [_source_label(stats[t].sources) for t in topic_names],
+            "selected": [t in selected_topics for t in topic_names],
+            "decodable": [not any(c.topic == t and c.id in types.undecodable for c in connections)
+                          for t in topic_names],
+            "note": [None] * len(topic_names),
+        })
+        config_json = _json(config_to_dict(config))
+        writer.append("runs", {
+            "run_id": [run_id],
+            "source_path": [str(path.resolve())],
+            "format": [summary.format],
+            "storage": [summary.storage],
+            "compression": [summary.compression],
+            "size_bytes": [size_bytes],
+            "start_ns": [start_ns],
+            "end_ns": [end_ns],
+            "duration_s": [((end_ns - start_ns) / 1e9) if start_ns is not None and end_ns is not None
+                           else 0.0],
+            "n_messages_announced": [n_announced],
+            "n_messages_read": [n_read],
+            "n_frames": [sink.n_frames],
+            "n_wrench": [sink.n_wrench],
+            "health": [status_health],
+            "warnings": [list(health.warnings)],
+            "ingested_at_ns": [time.time_ns()],
+            "workbench_version": [__version__],
+            "config_json": [config_json],
+            "features_config_hash": [None],
+        })
+        writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
+                              versions=package_versions())
+        writer.commit()
+    status: Status = "damaged" if health.damaged else "ingested"
+    return IngestResult(path, status, run_id, "; ".join(health.warnings), sink.n_frames, sink.n_wrench,
+                        n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0)
+
+
+def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessage) -> str:
+    topic = msg.connection.topic
+    if kind == "cloud":
+        return sink.add_cloud(msg, decode_pointcloud2(msg, types))
+    if kind == "wrench":
+        w = decode_wrench(msg, types)
+        return sink.add_wrench(msg, topic, w.header_stamp_ns, w.frame_id, w.force_n, w.torque_nm)
+    if kind in ("tf", "tf_static"):
+        rows = sink.tf_rows
+        for t in decode_tf(msg, types, static=kind == "tf_static"):
+            rows["stamp_ns"].append(t.stamp_ns)
+            rows["parent_frame"].append(t.parent_frame)
+            rows["child_frame"].append(t.child_frame)
+            rows["static"].append(t.static)
+            for name, v in zip(("tx", "ty", "tz"), t.translation_m, strict=True):
+                rows[name].append(v)
+            for name, v in zip(("qx", "qy", "qz", "qw"), t.rotation_xyzw, strict=True):
+                rows[name].append(v)
+        return ""
+    p = decode_pose(msg, types)
+    stamp_ns, source = sink.stamp(topic, p.header_stamp_ns, msg.log_time_ns)
+    rows = sink.pose_rows
+    rows["topic"].append(topic)
+    rows["stamp_ns"].append(stamp_ns)
+    rows["frame_id"].append(p.frame_id)
+    for name, v in zip(("px", "py", "pz"), p.position_m, strict=True):
+        rows[name].append(v)
+    for name, v in zip(("qx", "qy", "qz", "qw"), p.orientation_xyzw, strict=True):
+        rows[name].append(v)
+    return source
+
+
+def _announced_total(reader: Any, stats: dict[str, _TopicStats]) -> int | None:
+    if reader.summary.n_announced is not None:
+        return int(reader.summary.n_announced)
+    counts = [s.n_announced for s in stats.values()]
+    if counts and all(c is not None for c in counts):
+        return sum(c for c in counts if c is not None)
+    return None
+
+
+def _source_label(sources: set[str]) -> str | None:
+    if not sources:
+        return None
+    return next(iter(sources)) if len(sources) == 1 else "mixed"
+
+
+def _json(obj: object) -> str:
+    import json
+
+    return json.dumps(obj, sort_keys=True)
+
+
+def check_topics(paths: Iterable[Path], topics: Sequence[str]) -> None:
+    """Raise :class:`UsageError` when a requested topic is in none of the readable inputs."""
+    if not topics:
+        return
+    seen: set[str] = set()
+    for path in paths:
+        try:
+            with open_bag(path) as reader:
+                seen.update(c.topic for c in reader.connections)
+        except WorkbenchError:
+            continue
+    missing = [t for t in topics if t not in seen]
+    if missing:
+        available = ", ".join(sorted(seen)) or "none"
+        msg = f"topic {missing[0]!r} is in none of the inputs (topics there: {available})"
+        raise UsageError(msg)
+
+
+def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, force: bool = False,
+           jobs: int = 1, features: bool = True,
+           on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
+    """Ingest every bag found under ``paths`` (files and folders, searched recursively).
+
+    Inputs are processed in ``jobs`` worker processes; results come back in input order and are
+    also passed to ``on_result`` as each finishes. ``features`` computes the perception features of
+    every frame after the run is stored (``False``: decoded data only; ``workbench features`` can
+    compute them later).
+    """
+    del features  # perception features are wired in by the perception issue (#3)
+    bags = find_bags(list(paths))
+    check_topics(bags, config.topics)
+    Store.open(store_root, create=True)
+    results: list[IngestResult] = []
+    if jobs <= 1 or len(bags) <= 1:
+        for bag in bags:
+            res = ingest_one(bag, store_root, config, force=force)
+            results.append(res)
+            if on_result is not None:
+                on_result(res)
+        return results
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(ingest_one, bag, store_root, config, force=force) for bag in bags]
+        for fut in futures:
+            res = fut.result()
+            results.append(res)
+            if on_result is not None:
+                on_result(res)
+    return results

@@ -1,0 +1,294 @@
+"""The ``workbench`` command: argv -> config -> app use case -> exit status.
+
+Exit codes: 0 success, 1 failure, 2 usage error, 3 finished but some input was damaged and only
+partly read. One boundary (:func:`main`) turns :class:`~workbench.core.WorkbenchError` into a
+one-line message; ``--traceback`` re-raises instead. Heavy modules are imported inside commands
+so that ``workbench --help`` answers at once.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import os
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import click
+import typer
+
+from workbench import __version__
+from workbench.core.errors import UsageError, WorkbenchError
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+    from workbench.app.ingest import IngestResult
+
+__all__ = ["app", "main"]
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DAMAGED = 0, 1, 2, 3
+
+app = typer.Typer(
+    name="workbench",
+    help="Rock Pushability Workbench: ingest robot bags, compute features, learn pushability.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+StoreOpt = Annotated[
+    Path,
+    typer.Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
+                 show_default=True),
+]
+DEFAULT_STORE = Path("workbench-store")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"workbench {__version__}")
+        raise typer.Exit(0)
+
+
+@app.callback()
+def _root(
+    traceback: Annotated[bool, typer.Option("--traceback", help="Show full tracebacks on errors.")] = False,
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """Rock Pushability Workbench."""
+
+
+def _err(text: str) -> None:
+    typer.echo(text, err=True)
+
+
+def _status_line(res: IngestResult) -> str:
+    label = {"ingested": "ok", "exists": "exists", "damaged": "DAMAGED", "failed": "FAILED"}[res.status]
+    if res.status == "failed":
+        return f"{label:8} {res.message}"
+    counts = f"frames={res.n_frames} wrench={res.n_wrench}"
+    read = f"read={res.n_read}" + (f"/{res.n_announced}" if res.n_announced is not None else "")
+    head = f"{label:8} {res.path}  run={res.run_id}"
+    if res.status == "exists":
+        return f"{head}  {res.message}"
+    tail = f"  {counts} {read} ({res.seconds:.1f} s)"
+    if res.warnings:
+        tail += "\n         warning: " + "\n         warning: ".join(res.warnings)
+    return head + tail
+
+
+@app.command()
+def ingest(
+    paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
+    store: StoreOpt = DEFAULT_STORE,
+    topics: Annotated[list[str] | None, typer.Option("--topics", help="Topics to ingest (repeatable; "
+                                                     "default: every PointCloud2 and WrenchStamped).")]
+    = None,
+    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([ingest] section).")]
+    = None,
+    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
+    force: Annotated[bool, typer.Option("--force", help="Re-ingest inputs already in the store.")] = False,
+    no_features: Annotated[bool, typer.Option("--no-features",
+                                              help="Store decoded data only; compute features later.")]
+    = False,
+) -> int:
+    """Read bags into the store: runs, topics, frames, wrench, tf, poses and a viewing copy of clouds."""
+    from workbench.app.config import load_ingest_config
+    from workbench.app.ingest import ingest as run_ingest
+
+    overrides: dict[str, Any] = {}
+    if topics:
+        overrides["topics"] = [t for item in topics for t in item.split(",") if t]
+    cfg = load_ingest_config(config, overrides)
+    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, features=not no_features,
+                         on_result=lambda r: typer.echo(_status_line(r)))
+    if not results:
+        raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
+    n_ok = sum(r.status in ("ingested", "exists") for r in results)
+    typer.echo(f"{n_ok} of {len(results)} input(s) stored in {store}")
+    if any(r.status == "failed" for r in results):
+        return EXIT_FAILURE
+    if any(r.status == "damaged" for r in results):
+        return EXIT_DAMAGED
+    return EXIT_OK
+
+
+@app.command()
+def info(
+    paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
+    json_out: Annotated[bool, typer.Option("--json", help="One JSON object per bag.")] = False,
+) -> int:
+    """Describe bags like `rosbag info`: format, storage, compression, duration, topics, health."""
+    from workbench.app.info import bag_info
+    from workbench.io import find_bags
+
+    code = EXIT_OK
+    objs = []
+    for bag in find_bags(list(paths)):
+        try:
+            bi = bag_info(bag)
+        except WorkbenchError as err:
+            _err(f"FAILED   {err}")
+            code = EXIT_FAILURE
+            continue
+        if bi.health == "damaged" and code == EXIT_OK:
+            code = EXIT_DAMAGED
+        s = bi.summary
+        if json_out:
+            objs.append({
+                "path": str(s.path), "format": s.format, "storage": s.storage,
+                "compression": s.compression, "size_bytes": s.size_bytes, "start_ns": s.start_ns,
+                "end_ns": s.end_ns, "duration_s": bi.duration_s, "n_messages": bi.n_messages,
+                "n_announced": s.n_announced, "health": bi.health, "warnings": list(bi.warnings),
+                "topics": [{"topic": t.topic, "msgtype": t.msgtype, "n_messages": t.n_messages,
+                            "rate_hz": t.rate_hz, "connections": t.n_connections,
+                            "decodable": t.decodable, "note": t.note} for t in bi.topics],
+            })
+            continue
+        announced = f" (announced {s.n_announced})" if s.n_announced is not None else ""
+        lines = [
+            f"path:        {s.path}",
+            f"format:      {s.format} (storage {s.storage}, compression {s.compression})",
+            f"size:        {s.size_bytes:,} bytes in {len(s.files)} file(s)",
+            f"duration:    {bi.duration_s:.3f} s",
+            f"messages:    {bi.n_messages}{announced}",
+            f"health:      {bi.health}",
+        ]
+        lines += [f"  warning: {w}" for w in bi.warnings]
+        lines.append("topics:")
+        width = max((len(t.topic) for t in bi.topics), default=0)
+        twidth = max((len(t.msgtype) for t in bi.topics), default=0)
+        for t in bi.topics:
+            rate = f"{t.rate_hz:8.2f} Hz" if t.rate_hz is not None else " " * 11
+            note = "" if t.decodable else f"  (not decodable: {t.note})"
+            conns = f"  {t.n_connections} connections" if t.n_connections > 1 else ""
+            lines.append(f"  {t.topic:{width}}  {t.msgtype:{twidth}}  {t.n_messages:8d} msgs {rate}"
+                         f"{conns}{note}")
+        typer.echo("\n".join(lines) + "\n")
+    if json_out:
+        typer.echo(json.dumps(objs, indent=2))
+    return code
+
+
+def _format_table(table: pa.Table, fmt: str) -> str:
+    rows = table.to_pylist()
+    if fmt == "json":
+        return json.dumps(rows, default=str)
+    if fmt == "csv":
+        import csv
+        import io
+
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(table.column_names)
+        for row in rows:
+            writer.writerow([_cell(v) for v in row.values()])
+        return buf.getvalue().rstrip("\n")
+    cols = table.column_names
+    cells = [[_cell(v) for v in row.values()] for row in rows]
+    widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(cols)]
+    out = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
+    out.append("  ".join("-" * w for w in widths))
+    out += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in cells]
+    out.append(f"({len(rows)} row{'s' if len(rows) != 1 else ''})")
+    return "\n".join(out)
+
+
+def _cell(v: object) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list):
+        return "; ".join(map(str, v))
+    return str(v)
+
+
+@app.command()
+def runs(
+    store: StoreOpt = DEFAULT_STORE,
+    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array of run objects.")] = False,
+) -> int:
+    """List the runs in the store."""
+    from workbench.app.catalog import list_runs
+
+    table = list_runs(store)
+    typer.echo(_format_table(table, "json" if json_out else "table"))
+    return EXIT_OK
+
+
+class OutFormat(enum.StrEnum):
+    """Output formats of ``workbench query``."""
+
+    table = "table"
+    csv = "csv"
+    json = "json"
+
+
+class FileFormat(enum.StrEnum):
+    """File formats of ``workbench export``."""
+
+    parquet = "parquet"
+    csv = "csv"
+    json = "json"
+
+
+@app.command()
+def query(
+    sql: Annotated[str, typer.Argument(help="DuckDB SQL; tables are views by their names.")],
+    store: StoreOpt = DEFAULT_STORE,
+    fmt: Annotated[OutFormat, typer.Option("--format", help="table, csv or json.")] = OutFormat.table,
+) -> int:
+    """Run SQL over the store's tables (runs, topics, frames, wrench, clouds, tf, poses, obstacles)."""
+    from workbench.app.catalog import run_query
+
+    typer.echo(_format_table(run_query(store, sql), fmt.value))
+    return EXIT_OK
+
+
+@app.command()
+def export(
+    table: Annotated[str, typer.Argument(help="Table name, e.g. frames.")],
+    out: Annotated[Path, typer.Option("--out", help="Output file.")],
+    store: StoreOpt = DEFAULT_STORE,
+    fmt: Annotated[FileFormat, typer.Option("--format", help="parquet, csv or json.")]
+    = FileFormat.parquet,
+) -> int:
+    """Write one table of the store to a file."""
+    from workbench.app.catalog import export_table
+
+    n = export_table(store, table, fmt.value, out)
+    typer.echo(f"wrote {n} rows of {table} to {out}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the command and exit with its status."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    show_traceback = "--traceback" in args or os.environ.get("WORKBENCH_TRACEBACK") == "1"
+    command = typer.main.get_command(app)
+    try:
+        rv = command.main(args=args, prog_name="workbench", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        code = exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        code = exc.exit_code
+    except click.exceptions.Abort:
+        _err("workbench: aborted")
+        code = 130
+    except WorkbenchError as exc:
+        if show_traceback:
+            raise
+        _err(f"workbench: error: {exc}")
+        code = exc.exit_code
+    except KeyboardInterrupt:
+        _err("workbench: interrupted")
+        code = 130
+    else:
+        code = rv if isinstance(rv, int) else EXIT_OK
+    sys.exit(code)

@@ -1,0 +1,34 @@
+"""Opening a bag of any format: sniff its bytes, pick the reader from one mapping."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from workbench.io.reader import BagReader
+from workbench.io.ros1 import Ros1Reader
+from workbench.io.rosbag2 import McapReader, Rosbag2Reader
+from workbench.io.sniff import sniff_format
+from workbench.io.types import BagFormat
+
+__all__ = ["READERS", "open_bag"]
+
+READERS: dict[BagFormat, type[BagReader]] = {
+    "ros1": Ros1Reader,
+    "ros2-sqlite3": Rosbag2Reader,
+    "ros2-mcap": Rosbag2Reader,
+    "mcap": McapReader,
+}
+"""Bag format -> reader class."""
+
+
+def open_bag(path: Path) -> BagReader:
+    """Open the bag at ``path`` (a file, or a rosbag2 directory with metadata.yaml).
+
+    The format comes from the file's bytes (:func:`sniff_format`), never from its name. Use the
+    result as a context manager. Damage found while reading is reported in ``reader.health``.
+
+    Raises:
+        BagError: one line naming the file and why it cannot be opened at all.
+    """
+    path = Path(path)
+    return READERS[sniff_format(path)](path)
