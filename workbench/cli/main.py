@@ -266,6 +266,59 @@ def export(
     return EXIT_OK
 
 
+class SimFormat(enum.StrEnum):
+    """Bag formats ``workbench simulate`` writes."""
+
+    ros1 = "ros1"
+    ros2_sqlite3 = "ros2-sqlite3"
+    ros2_mcap = "ros2-mcap"
+    mcap = "mcap"
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", help="Folder for the bags and truth sidecars.")],
+    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of experiments.")] = 90,
+    fmt: Annotated[SimFormat, typer.Option("--format", help="Bag format.")] = SimFormat.ros2_mcap,
+    seed: Annotated[int, typer.Option("--seed", help="Campaign seed (same seed, same bytes).")] = 0,
+    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([sim] section).")]
+    = None,
+    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
+) -> int:
+    """Simulate a pushing campaign in MuJoCo and write it as real bags with ground-truth sidecars."""
+    from workbench.app.simulate import load_sim_config
+    from workbench.app.simulate import simulate as run_simulate
+
+    cfg = load_sim_config(config)
+    paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs,
+                         on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"))
+    typer.echo(f"wrote {len(paths)} bag(s) to {out}")
+    return EXIT_OK
+
+
+@app.command()
+def demo(
+    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of simulated experiments.")] = 36,
+    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("reports/demo"),
+    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 2,
+    seed: Annotated[int, typer.Option("--seed", help="Campaign seed.")] = 0,
+) -> int:
+    """The main job on built-in data: simulate a campaign, ingest it, and summarise the store."""
+    from workbench.app.simulate import run_demo
+
+    res = run_demo(runs_, out, seed=seed, jobs=jobs, on_stage=lambda s: typer.echo(f"== {s}"))
+    for r in res.ingest_results:
+        typer.echo(_status_line(r))
+    import pyarrow as pa
+
+    typer.echo("\nRuns in the store:")
+    typer.echo(_format_table(pa.Table.from_pylist(res.summary), "table"))
+    typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
+    typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
+    bad = [r for r in res.ingest_results if r.status in ("failed", "damaged") or r.warnings]
+    return EXIT_FAILURE if bad else EXIT_OK
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the command and exit with its status."""
     args = list(sys.argv[1:] if argv is None else argv)

@@ -1,0 +1,36 @@
+"""Simulated campaigns go through ingest like field data; the demo runs end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from workbench.app.config import IngestConfig
+from workbench.app.ingest import ingest
+from workbench.app.simulate import run_demo, simulate
+from workbench.sim import SimConfig, truth_path
+from workbench.store import Store
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"])
+def test_simulated_bags_ingest_with_zero_health_warnings(tmp_path: Path, fmt: str) -> None:
+    [bag] = simulate(1, tmp_path / "bags", fmt, 7, SimConfig(), 1)  # type: ignore[arg-type]
+    [res] = ingest([bag], tmp_path / "store", IngestConfig())
+    assert res.status == "ingested"
+    assert res.warnings == ()
+    assert res.n_frames > 5
+    assert res.n_wrench > 1000
+    tf = Store.open(tmp_path / "store").query("SELECT count(*) AS n FROM tf WHERE static").to_pylist()
+    assert tf[0]["n"] >= 1
+    truth = json.loads(truth_path(bag.parent, bag.name.split(".")[0]).read_text())
+    assert {"rock", "mass_kg", "mu", "slope_rad", "terrain", "force_limit_n", "moved"} <= truth.keys()
+
+
+def test_the_demo_simulates_ingests_and_summarises(tmp_path: Path) -> None:
+    res = run_demo(3, tmp_path / "demo", jobs=1)
+    assert [r.status for r in res.ingest_results] == ["ingested"] * 3
+    assert len(res.summary) == 3
+    assert all(row["health"] == "ok" and row["n_frames"] > 0 for row in res.summary)
+    assert set(res.stage_s) == {"simulate", "ingest"}

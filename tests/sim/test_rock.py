@@ -1,0 +1,45 @@
+"""Rock shapes: low-poly hulls with a flat underside and the table's masses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.core import SimError
+from workbench.sim import STUDY_ROCKS, RockConfig, box_rock, hull_rock, make_rock
+
+
+@pytest.mark.parametrize("rock", STUDY_ROCKS, ids=lambda r: r.name)
+def test_rocks_are_low_poly_hulls_with_the_table_mass_and_a_plausible_density(rock: object) -> None:
+    cfg = RockConfig()
+    for seed in range(5):
+        shape = make_rock(rock, cfg, np.random.default_rng(seed))  # type: ignore[arg-type]
+        assert shape.mass_kg == rock.mass_kg  # type: ignore[attr-defined]
+        assert 8 <= len(shape.vertices_m) <= 21
+        assert 1500.0 <= shape.density_kg_m3 <= 4000.0
+        assert shape.density_kg_m3 == pytest.approx(cfg.density_kg_m3(rock), rel=1e-6)  # type: ignore[arg-type]
+        # centred on the centroid, with at least three vertices on the flat underside
+        bottom = shape.vertices_m[:, 2].min()
+        assert np.count_nonzero(np.abs(shape.vertices_m[:, 2] - bottom) < 1e-9) >= 3
+
+
+def test_rock_scale_stretches_the_template() -> None:
+    cfg = RockConfig()
+    big = make_rock(STUDY_ROCKS[0], cfg, np.random.default_rng(0))  # scale (1, 1, 1)
+    tall = make_rock(STUDY_ROCKS[5], cfg, np.random.default_rng(0))  # scale (0.2, 0.2, 0.4), same draw
+    assert np.divide(tall.extent_m, big.extent_m) == pytest.approx([0.2, 0.2, 0.4])
+    assert tall.volume_m3 / big.volume_m3 == pytest.approx(0.2 * 0.2 * 0.4)
+
+
+def test_faces_point_outward_so_the_volume_is_positive() -> None:
+    box = box_rock("b", (0.1, 0.2, 0.3), 5.0)
+    assert box.volume_m3 == pytest.approx(0.2 * 0.4 * 0.6)
+    v = box.vertices_m
+    a, b, c = v[box.faces[:, 0]], v[box.faces[:, 1]], v[box.faces[:, 2]]
+    outward = np.einsum("ij,ij->i", np.cross(b - a, c - a), a)
+    assert np.all(outward > 0)
+
+
+def test_a_hull_of_too_few_points_is_a_clear_error() -> None:
+    with pytest.raises(SimError, match="convex hull"):
+        hull_rock("flat", [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], 1.0)

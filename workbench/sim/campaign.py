@@ -1,0 +1,112 @@
+"""A whole simulated campaign: ``n_runs`` experiments written as bags, in parallel, deterministic.
+
+Files in ``out_dir``: one bag per run named ``sim_<terrain>_<rock>_run<NNN>`` (``.bag``, a rosbag2
+directory, or ``.mcap``; see :func:`workbench.sim.bagwriter.bag_path`), its
+``<name>.truth.json`` sidecar, and ``campaign.json`` (seed, format, effective config, the run list,
+and the terrain: generator settings, features and the height map itself in 0.1 mm units, bottom row
+first). Run ``i`` depends only on (config, seed, i), so the same seed gives byte-identical bags for
+any ``jobs``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+import numpy as np
+
+from workbench.core import SimError, config_hash, config_to_dict
+from workbench.sim.bagwriter import BAG_FORMATS, BagFormatName, truth_json, write_experiment
+from workbench.sim.config import SimConfig
+from workbench.sim.experiment import TRUTH_SCHEMA, campaign_height_map, simulate_experiment
+
+__all__ = ["CAMPAIGN_FILE", "simulate_campaign"]
+
+CAMPAIGN_FILE = "campaign.json"
+
+
+def _limit_threads() -> None:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        return
+    threadpool_limits(1)
+
+
+def _run_one(config: SimConfig, seed: int, index: int, out_dir: str, fmt: BagFormatName) -> str:
+    result = simulate_experiment(config, seed, index)
+    return str(write_experiment(result, Path(out_dir), fmt))
+
+
+def _campaign_record(config: SimConfig, seed: int, fmt: str, paths: list[Path]) -> str:
+    hmap = campaign_height_map(config.terrain, seed)
+    record = {
+        "schema": TRUTH_SCHEMA.replace("truth", "campaign"),
+        "seed": seed,
+        "format": fmt,
+        "n_runs": len(paths),
+        "name_pattern": "sim_<terrain>_<rock>_run<NNN>",
+        "runs": [p.name for p in paths],
+        "config_hash": config_hash(config),
+        "config": config_to_dict(config),
+        "terrain_map": {
+            "seed": seed,
+            "size_m": hmap.size_m,
+            "n": hmap.n,
+            "features": [list(f) for f in hmap.features],
+            "row_order": "bottom row first (row 0 at y = -size_m / 2), columns along x",
+            "heights_0p1mm": np.rint(hmap.heights_m * 1e4).astype(int).tolist(),
+        },
+    }
+    return truth_json(record)
+
+
+def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mcap", seed: int = 0,
+                      config: SimConfig | None = None, jobs: int = 1,
+                      on_done: Callable[[int, Path], None] | None = None) -> list[Path]:
+    """Simulate runs ``0 .. n_runs - 1`` and write them to ``out_dir`` as ``fmt`` bags.
+
+    ``jobs`` worker processes (spawned, one BLAS thread each) share the runs; ``on_done(index, path)``
+    is called in the parent as each run finishes. Returns the bag paths in run order."""
+    if n_runs < 1:
+        raise SimError(f"'n_runs' must be at least 1; got {n_runs}")
+    if fmt not in BAG_FORMATS:
+        raise SimError(f"unknown bag format {fmt!r}; choose one of {', '.join(BAG_FORMATS)}")
+    if jobs < 1:
+        raise SimError(f"'jobs' must be at least 1; got {jobs}")
+    cfg = SimConfig() if config is None else config
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[int, Path] = {}
+    if jobs == 1 or n_runs == 1:
+        for i in range(n_runs):
+            paths[i] = Path(_run_one(cfg, seed, i, str(out), fmt))
+            if on_done is not None:
+                on_done(i, paths[i])
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(jobs, n_runs, os.cpu_count() or jobs), mp_context=ctx,
+                                 initializer=_limit_threads) as pool:
+            futures = {pool.submit(_run_one, cfg, seed, i, str(out), fmt): i for i in range(n_runs)}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: futures[f]):
+                    i = futures[fut]
+                    try:
+                        paths[i] = Path(fut.result())
+                    except BrokenProcessPool as err:
+                        raise SimError(f"run {i}: a simulation worker died ({err}); try --jobs 1 to see "
+                                       "the error") from err
+                    if on_done is not None:
+                        on_done(i, paths[i])
+    ordered = [paths[i] for i in range(n_runs)]
+    record = out / CAMPAIGN_FILE
+    tmp = record.with_name(record.name + ".tmp")
+    tmp.write_text(_campaign_record(cfg, seed, fmt, ordered), encoding="utf-8")
+    tmp.replace(record)
+    return ordered

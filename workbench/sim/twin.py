@@ -1,0 +1,321 @@
+"""The push twin at run time: settle a rock, place the arm's push frame, run a push, cast rays.
+
+:class:`PushTwin` is a context manager around one compiled model and its data. It is shared by the
+campaign simulator and by replays of logged pushes (which drive the tool along a logged trajectory
+through :meth:`PushTwin.push`).
+
+Friction is switched every step between ``mu_static`` and ``mu_kinetic`` with hysteresis on the
+rock's speed (TWIN.md: that, with the compliant pusher, gives the breakaway peak; MuJoCo itself has
+one coefficient).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from workbench.core import SimError, require
+from workbench.sim.config import ArmConfig, PhysicsConfig
+from workbench.sim.rock import RockShape
+from workbench.sim.scene import RAY_GROUPS, Ground, build_model
+
+__all__ = ["PushFrame", "PushTrace", "PushTwin", "SettleResult", "matrix_to_quat", "quat_to_matrix"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def quat_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64) / np.linalg.norm(quat_wxyz)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(rot: npt.ArrayLike) -> FloatArray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix, with w >= 0."""
+    r = np.asarray(rot, dtype=np.float64)
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
+    out = np.asarray(q, dtype=np.float64)
+    out /= np.linalg.norm(out)
+    return out if out[0] >= 0 else -out
+
+
+@dataclass(frozen=True)
+class SettleResult:
+    """Outcome of :meth:`PushTwin.settle`: whether the rock came to rest, after how long, and where
+    (body position (3,) and quaternion (w, x, y, z) in the world frame)."""
+
+    settled: bool
+    time_s: float
+    position_m: FloatArray
+    quat_wxyz: FloatArray
+
+
+@dataclass(frozen=True)
+class PushFrame:
+    """The arm's push frame in the world: ``origin_m`` is the tool centre at the start, the columns of
+    ``rotation`` are the push axis (x, along the ground), the lateral axis (y) and the ground normal
+    (z)."""
+
+    origin_m: FloatArray
+    rotation: FloatArray
+
+    @property
+    def push_axis(self) -> FloatArray:
+        return np.asarray(self.rotation[:, 0], dtype=np.float64)
+
+    def to_world(self, local_m: npt.ArrayLike) -> FloatArray:
+        """Points (..., 3) in the push frame to the world frame."""
+        return np.asarray(np.asarray(local_m) @ self.rotation.T + self.origin_m, dtype=np.float64)
+
+    def to_local(self, world_m: npt.ArrayLike) -> FloatArray:
+        return np.asarray((np.asarray(world_m) - self.origin_m) @ self.rotation, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class PushTrace:
+    """What a push produced, sampled every ``record_every`` steps (k samples).
+
+    ``time_s`` (k,) from the start of the push; ``force_n`` / ``torque_nm`` (k, 3): the F/T sensor
+    on the tool in the push frame (force the arm exerts on the tool: + x while pushing; includes the
+    tool's weight, so tare it); ``tool_m`` (k, 3) tool centre in the world; ``rock_m`` (k, 3) and
+    ``rock_quat_wxyz`` (k, 4) the rock's pose; ``actuator_force_n`` (k,) the push actuator's force;
+    ``sliding`` (k,) the friction state.
+    """
+
+    time_s: FloatArray
+    force_n: FloatArray
+    torque_nm: FloatArray
+    tool_m: FloatArray
+    rock_m: FloatArray
+    rock_quat_wxyz: FloatArray
+    actuator_force_n: FloatArray
+    sliding: npt.NDArray[np.bool_]
+
+
+class PushTwin:
+    """One ground, one rock, the arm: a compiled MuJoCo model and its state.
+
+    Use as a context manager::
+
+        with PushTwin(ground, rock, physics, arm) as twin:
+            twin.place_rock(position, quat)
+            result = twin.settle()
+            twin.place_arm(frame)
+            trace = twin.push(targets)
+    """
+
+    def __init__(self, ground: Ground, rock: RockShape, physics: PhysicsConfig, arm: ArmConfig) -> None:
+        self._mj = require("mujoco", "the MuJoCo twin")
+        self.ground = ground
+        self.rock = rock
+        self.physics = physics
+        self.arm = arm
+        self.model: Any = build_model(ground, rock, physics, arm)
+        self.data: Any = self._mj.MjData(self.model)
+        name2id = self._mj.mj_name2id
+        obj = self._mj.mjtObj
+        self._rock_body = int(name2id(self.model, obj.mjOBJ_BODY, "rock"))
+        self._rock_geom = int(name2id(self.model, obj.mjOBJ_GEOM, "rock"))
+        self._tool_body = int(name2id(self.model, obj.mjOBJ_BODY, "tool"))
+        self._pair_ground = int(name2id(self.model, obj.mjOBJ_PAIR, "rock_ground"))
+        self._rock_qpos = int(self.model.jnt_qposadr[name2id(self.model, obj.mjOBJ_JOINT, "rock_free")])
+        self._rock_qvel = int(self.model.jnt_dofadr[name2id(self.model, obj.mjOBJ_JOINT, "rock_free")])
+        self._tool_qpos = int(self.model.jnt_qposadr[name2id(self.model, obj.mjOBJ_JOINT, "tool_push")])
+        self._tool_qvel = int(self.model.jnt_dofadr[name2id(self.model, obj.mjOBJ_JOINT, "tool_push")])
+        self._sensor_force = int(self.model.sensor_adr[name2id(self.model, obj.mjOBJ_SENSOR, "ft_force")])
+        self._sensor_torque = int(self.model.sensor_adr[name2id(self.model, obj.mjOBJ_SENSOR, "ft_torque")])
+        self.frame: PushFrame | None = None
+        self._sliding = False
+        self._set_mu(physics.mu_static)
+
+    def __enter__(self) -> PushTwin:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Drop the model and data (MuJoCo frees them with the Python objects)."""
+        self.model = None
+        self.data = None
+
+    # -- rock -------------------------------------------------------------------------------------
+    def _set_mu(self, mu: float) -> None:
+        self.model.pair_friction[self._pair_ground, 0:2] = mu
+
+    def place_rock(self, position_m: npt.ArrayLike, quat_wxyz: npt.ArrayLike) -> None:
+        """Put the rock's body (its centroid) at ``position_m`` with orientation ``quat_wxyz``, at rest."""
+        q = np.asarray(quat_wxyz, dtype=np.float64)
+        self.data.qpos[self._rock_qpos: self._rock_qpos + 3] = np.asarray(position_m, dtype=np.float64)
+        self.data.qpos[self._rock_qpos + 3: self._rock_qpos + 7] = q / np.linalg.norm(q)
+        self.data.qvel[self._rock_qvel: self._rock_qvel + 6] = 0.0
+        self._sliding = False
+        self._set_mu(self.physics.mu_static)
+        self._mj.mj_forward(self.model, self.data)
+
+    def rock_pose(self) -> tuple[FloatArray, FloatArray]:
+        """(position (3,), quaternion (w, x, y, z)) of the rock's body in the world."""
+        q = self.data.qpos[self._rock_qpos: self._rock_qpos + 7]
+        return np.array(q[:3], dtype=np.float64), np.array(q[3:], dtype=np.float64)
+
+    def rock_vertices_world(self) -> FloatArray:
+        """The rock's hull vertices (n, 3) at its current pose."""
+        pos, quat = self.rock_pose()
+        return np.asarray(self.rock.vertices_m @ quat_to_matrix(quat).T + pos, dtype=np.float64)
+
+    def rock_speed(self) -> tuple[float, float]:
+        """(|v| m/s, |w| rad/s) of the rock."""
+        v = self.data.qvel[self._rock_qvel: self._rock_qvel + 6]
+        return float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+
+    def settle(self, timeout_s: float | None = None, check_every: int = 10) -> SettleResult:
+        """Step (friction at ``mu_static``) until the rock's |v| and |w| stay under the settle
+        thresholds for ``settle_hold_s``, or ``timeout_s`` (default ``settle_timeout_s``) passes."""
+        p = self.physics
+        timeout = p.settle_timeout_s if timeout_s is None else timeout_s
+        self._set_mu(p.mu_static)
+        dt = float(self.model.opt.timestep)
+        n_max = round(timeout / dt)
+        hold_steps = round(p.settle_hold_s / dt)
+        still = 0
+        steps = 0
+        settled = False
+        while steps < n_max:
+            self._mj.mj_step(self.model, self.data, check_every)
+            steps += check_every
+            v, w = self.rock_speed()
+            if not (np.isfinite(v) and np.isfinite(w)):
+                raise SimError(f"rock {self.rock.name!r}: the simulation diverged while settling")
+            if v < p.settle_speed_m_s and w < p.settle_omega_rad_s:
+                still += check_every
+                if still >= hold_steps:
+                    settled = True
+                    break
+            else:
+                still = 0
+        pos, quat = self.rock_pose()
+        return SettleResult(settled=settled, time_s=steps * dt, position_m=pos, quat_wxyz=quat)
+
+    # -- arm --------------------------------------------------------------------------------------
+    def place_arm(self, frame: PushFrame) -> None:
+        """Move the arm's push frame (a mocap body) to ``frame``; the tool sits at its origin at rest."""
+        self.frame = frame
+        self.data.mocap_pos[0] = frame.origin_m
+        self.data.mocap_quat[0] = matrix_to_quat(frame.rotation)
+        # Start in static equilibrium (the tool's weight on the actuators' springs): no start transient.
+        weight = frame.rotation.T @ (self.arm.tool_mass_kg * np.asarray(self.model.opt.gravity))
+        gains = np.array([self.arm.kp_n_m, self.arm.hold_kp_n_m, self.arm.hold_kp_n_m])
+        self.data.qpos[self._tool_qpos: self._tool_qpos + 3] = weight / gains
+        self.data.qvel[self._tool_qvel: self._tool_qvel + 3] = 0.0
+        self.data.ctrl[:] = 0.0
+        self._mj.mj_forward(self.model, self.data)
+
+    def tool_position(self) -> FloatArray:
+        return np.array(self.data.xpos[self._tool_body], dtype=np.float64)
+
+    def push(self, targets_m: npt.ArrayLike, record_every: int = 2) -> PushTrace:
+        """Drive the tool through ``targets_m`` (n_steps, 3): per-step position targets of the push,
+        lateral and normal joints in the push frame (metres from the frame's origin). Records every
+        ``record_every`` steps (2 at a 1 ms step: the F/T sensor's 500 Hz)."""
+        if self.frame is None:
+            raise SimError("place the arm (PushTwin.place_arm) before pushing")
+        targets = np.asarray(targets_m, dtype=np.float64)
+        if targets.ndim != 2 or targets.shape[1] != 3:
+            raise SimError(f"push targets must have shape (n_steps, 3); got {targets.shape}")
+        p = self.physics
+        m, d = self.model, self.data
+        mj_step = self._mj.mj_step
+        n = targets.shape[0]
+        k = n // record_every
+        out_t = np.empty(k)
+        out_f = np.empty((k, 3))
+        out_tq = np.empty((k, 3))
+        out_tool = np.empty((k, 3))
+        out_rock = np.empty((k, 3))
+        out_quat = np.empty((k, 4))
+        out_act = np.empty(k)
+        out_slide = np.empty(k, dtype=bool)
+        qv = d.qvel
+        i0 = self._rock_qvel
+        sliding = self._sliding
+        mu_s, mu_k = p.mu_static, p.mu_kinetic
+        slip2, stick2 = p.slip_speed_m_s**2, p.stick_speed_m_s**2
+        friction = m.pair_friction[self._pair_ground]
+        friction[0:2] = mu_k if sliding else mu_s
+        sf, st = self._sensor_force, self._sensor_torque
+        dt = float(m.opt.timestep)
+        j = 0
+        for i in range(n):
+            d.ctrl[0:3] = targets[i]
+            mj_step(m, d)
+            v2 = qv[i0] * qv[i0] + qv[i0 + 1] * qv[i0 + 1] + qv[i0 + 2] * qv[i0 + 2]
+            if sliding and v2 < stick2:
+                sliding = False
+                friction[0:2] = mu_s
+            elif not sliding and v2 > slip2:
+                sliding = True
+                friction[0:2] = mu_k
+            if (i + 1) % record_every == 0 and j < k:
+                out_t[j] = (i + 1) * dt
+                out_f[j] = d.sensordata[sf: sf + 3]
+                out_tq[j] = d.sensordata[st: st + 3]
+                out_tool[j] = d.xpos[self._tool_body]
+                out_rock[j] = d.qpos[self._rock_qpos: self._rock_qpos + 3]
+                out_quat[j] = d.qpos[self._rock_qpos + 3: self._rock_qpos + 7]
+                out_act[j] = d.actuator_force[0]
+                out_slide[j] = sliding
+                j += 1
+        self._sliding = sliding
+        if not np.all(np.isfinite(out_f)):
+            raise SimError(f"rock {self.rock.name!r}: the simulation diverged during the push")
+        return PushTrace(time_s=out_t, force_n=out_f, torque_nm=out_tq, tool_m=out_tool, rock_m=out_rock,
+                         rock_quat_wxyz=out_quat, actuator_force_n=out_act, sliding=out_slide)
+
+    # -- rays -------------------------------------------------------------------------------------
+    def cast_rays(self, origin_m: npt.ArrayLike, directions: npt.ArrayLike, cutoff_m: float
+                  ) -> tuple[FloatArray, npt.NDArray[np.int32], FloatArray]:
+        """Cast rays from ``origin_m`` along ``directions`` (n, 3) (not normalised: distances are in
+        units of each direction's length) against the rock and the ray-cast ground. Returns
+        (distance (n,), NaN for no hit; geom id (n,), -1 for none; unit normals (n, 3))."""
+        dirs = np.ascontiguousarray(np.asarray(directions, dtype=np.float64).reshape(-1, 3))
+        nray = dirs.shape[0]
+        dist = np.empty(nray)
+        geom = np.empty(nray, dtype=np.int32)
+        normal = np.empty(nray * 3)
+        self._mj.mj_multiRay(self.model, self.data, np.asarray(origin_m, dtype=np.float64), dirs.ravel(),
+                             RAY_GROUPS, 1, -1, geom, dist, normal, nray, float(cutoff_m))
+        dist = np.where(geom >= 0, dist, np.nan)
+        return dist, geom, normal.reshape(nray, 3)
+
+    @property
+    def rock_geom_id(self) -> int:
+        return self._rock_geom
+
+    def ray_to_rock(self, origin_m: npt.ArrayLike, direction: npt.ArrayLike) -> float:
+        """Distance along the unit ``direction`` from ``origin_m`` to the rock's surface (NaN if missed)."""
+        groups = np.array([0, 1, 0, 0, 0, 0], dtype=np.uint8)
+        gid = np.zeros(1, dtype=np.int32)
+        dist = self._mj.mj_ray(self.model, self.data, np.asarray(origin_m, dtype=np.float64),
+                               np.asarray(direction, dtype=np.float64), groups, 0, -1, gid)
+        return float(dist) if dist >= 0 else float("nan")
