@@ -138,7 +138,9 @@ def peak_rss_mib(path: Path, store: Path) -> float:
 
 
 def decode_ratio(repeat: int) -> tuple[float, float]:
-    """Median seconds of (vectorised decode, per-point struct loop) on one 100k-point cloud."""
+    """Median seconds of (vectorised decode, per-point struct loop) on one 100k-point cloud.
+
+    Both produce the same thing: float32 xyz of every point (what the study's code unpacks)."""
     from workbench.decode import PointFieldSpec, pointcloud_from_buffer
 
     rng = np.random.default_rng(1)
@@ -149,7 +151,7 @@ def decode_ratio(repeat: int) -> tuple[float, float]:
     for _ in range(repeat):
         t = time.perf_counter()
         pointcloud_from_buffer(fields, data, width=N_POINTS, height=1, point_step=16,
-                           row_step=16 * N_POINTS, is_bigendian=False)
+                           row_step=16 * N_POINTS, is_bigendian=False, extra_fields=False)
         fast.append(time.perf_counter() - t)
         t = time.perf_counter()
         raw = bytes(data)

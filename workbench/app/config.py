@@ -40,8 +40,8 @@ class IngestConfig:
     ``topics`` empty means every PointCloud2 and WrenchStamped topic (plus ``/tf``, ``/tf_static``
     and PoseStamped topics, which later stages use). ``time_source`` ``auto`` takes the header stamp
     and falls back to the log time when the header stamp is zero; ``time_sources`` overrides it per
-    topic. The viewing copy of each cloud is voxel-downsampled at ``view_voxel_m`` and capped at
-    ``view_max_points`` points.
+    topic. The viewing copy of each cloud is thinned to at most ``view_max_points`` points by an
+    even stride, then points sharing a voxel of ``view_voxel_m`` are merged (their mean).
     """
 
     topics: tuple[str, ...] = ()

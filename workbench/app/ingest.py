@@ -141,14 +141,16 @@ class _RunSink:
         rows["n_valid"].append(cloud.n_valid)
         xyz = cloud.xyz
         if xyz.shape[0]:
-            lo = xyz.min(axis=0)
-            hi = xyz.max(axis=0)
+            cols = np.ascontiguousarray(xyz.T)  # row reductions are ~8x faster than axis-0 ones
+            lo = cols.min(axis=1)
+            hi = cols.max(axis=1)
             bounds: list[float | None] = [float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]),
                                           float(lo[2]), float(hi[2])]
-            view = voxel_downsample(xyz, self.config.view_voxel_m).centroids.astype(np.float32)
-            if view.shape[0] > self.config.view_max_points:
-                step = -(-view.shape[0] // self.config.view_max_points)
-                view = view[::step]
+            # The viewing copy must stay cheap: thin to the cap first, then merge points per voxel.
+            sample = xyz
+            if sample.shape[0] > self.config.view_max_points:
+                sample = sample[:: -(-sample.shape[0] // self.config.view_max_points)]
+            view = voxel_downsample(sample, self.config.view_voxel_m).centroids.astype(np.float32)
             self.cloud_parts.append((topic, self.n_frames, stamp_ns, view))
             self.cloud_points += view.shape[0]
         else:
@@ -358,7 +360,7 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id: str, size_byte
 def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessage) -> str:
     topic = msg.connection.topic
     if kind == "cloud":
-        return sink.add_cloud(msg, decode_pointcloud2(msg, types))
+        return sink.add_cloud(msg, decode_pointcloud2(msg, types, extra_fields=False))
     if kind == "wrench":
         w = decode_wrench(msg, types)
         return sink.add_wrench(msg, topic, w.header_stamp_ns, w.frame_id, w.force_n, w.torque_nm)

@@ -145,8 +145,9 @@ def pointcloud_from_buffer(
     Returns a :class:`PointCloud` with ``xyz`` float32 (n_valid, 3) holding the points whose x, y
     and z are all finite, in row-major order. ``fields`` of the result: ``intensity`` float32
     (n_valid,), ``rgb`` uint8 (n_valid, 3) from a packed ``rgb``/``rgba`` field or from separate
-    UINT8 ``r``, ``g``, ``b`` fields, and (with ``extra_fields``) every other field in native byte
-    order, shape (n_valid,) or (n_valid, count). All arrays are copies: ``data`` may be reused.
+    UINT8 ``r``, ``g``, ``b`` fields, and every other field in native byte order, shape (n_valid,)
+    or (n_valid, count); ``extra_fields=False`` decodes xyz only and leaves ``fields`` empty. All
+    arrays are copies: ``data`` may be reused.
 
     ``row_step`` is used only when ``height > 1`` (some writers leave it wrong for unorganised
     clouds). PointField ``count`` 0 is read as 1; fields with an unknown datatype, or reaching past
@@ -209,6 +210,8 @@ def pointcloud_from_buffer(
         xyz[:, i] = col if mask is None else col[mask]
 
     out: dict[str, npt.NDArray[np.generic]] = {}
+    if not extra_fields:
+        return PointCloud(int(header_stamp_ns), frame_id, width, height, xyz, n, out)
 
     def take(col: npt.NDArray[Any], dtype: npt.DTypeLike) -> npt.NDArray[Any]:
         with np.errstate(over="ignore"):  # e.g. a float64 intensity beyond float32 range -> inf
@@ -235,12 +238,11 @@ def pointcloud_from_buffer(
             rgb[:, i] = column(c) if mask is None else column(c)[mask]
         out["rgb"] = rgb
         used.update(_CHANNELS)
-    if extra_fields:
-        for name, f in layout.items():
-            if name in used or name in out:
-                continue
-            col = rec[name].reshape((n, f.count)) if f.count > 1 else rec[name].reshape(-1)
-            out[name] = take(col, f.dtype.newbyteorder("="))
+    for name, f in layout.items():
+        if name in used or name in out:
+            continue
+        col = rec[name].reshape((n, f.count)) if f.count > 1 else rec[name].reshape(-1)
+        out[name] = take(col, f.dtype.newbyteorder("="))
     return PointCloud(
         header_stamp_ns=int(header_stamp_ns),
         frame_id=frame_id,
@@ -269,8 +271,10 @@ def pointcloud_from_ros(msg: Any, *, extra_fields: bool = True) -> PointCloud:
     )
 
 
-def decode_pointcloud2(msg: RawMessage, types: MessageTypes) -> PointCloud:
+def decode_pointcloud2(msg: RawMessage, types: MessageTypes, *, extra_fields: bool = True) -> PointCloud:
     """Decode one raw ``sensor_msgs/msg/PointCloud2`` message (see :func:`pointcloud_from_buffer`).
+
+    ``extra_fields=False`` decodes xyz only (cheaper when intensity and colour are not needed).
 
     The message is deserialised by rosbags (handed a memoryview, so the point buffer is not
     copied); a direct wire reader was measured slower (14 us against 9 us per message header).
@@ -281,6 +285,6 @@ def decode_pointcloud2(msg: RawMessage, types: MessageTypes) -> PointCloud:
         raise DecodeError(f"topic {conn.topic!r}: expected {POINTCLOUD2}, got {conn.msgtype}")
     ros = types.deserialize(msg)
     try:
-        return pointcloud_from_ros(ros)
+        return pointcloud_from_ros(ros, extra_fields=extra_fields)
     except DecodeError as err:
         raise DecodeError(f"topic {conn.topic!r} at {msg.log_time_ns} ns: {err}") from err
