@@ -19,16 +19,23 @@ import click
 import typer
 
 from workbench import __version__
+from workbench.cli.common import (
+    DEFAULT_STORE,
+    EXIT_DAMAGED,
+    EXIT_FAILURE,
+    EXIT_OK,
+    StoreOpt,
+    echo_err,
+    format_table,
+)
 from workbench.core.errors import UsageError, WorkbenchError
 
 if TYPE_CHECKING:
-    import pyarrow as pa
 
     from workbench.app.ingest import IngestResult
 
 __all__ = ["app", "main"]
 
-EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DAMAGED = 0, 1, 2, 3
 
 app = typer.Typer(
     name="workbench",
@@ -39,12 +46,6 @@ app = typer.Typer(
     rich_markup_mode=None,
 )
 
-StoreOpt = Annotated[
-    Path,
-    typer.Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
-                 show_default=True),
-]
-DEFAULT_STORE = Path("workbench-store")
 
 
 def _version(value: bool) -> None:
@@ -60,10 +61,6 @@ def _root(
                                           help="Print the version and exit.")] = False,
 ) -> None:
     """Rock Pushability Workbench."""
-
-
-def _err(text: str) -> None:
-    typer.echo(text, err=True)
 
 
 def _status_line(res: IngestResult) -> str:
@@ -132,7 +129,7 @@ def info(
         try:
             bi = bag_info(bag)
         except WorkbenchError as err:
-            _err(f"FAILED   {err}")
+            echo_err(f"FAILED   {err}")
             code = EXIT_FAILURE
             continue
         if bi.health == "damaged" and code == EXIT_OK:
@@ -174,40 +171,6 @@ def info(
     return code
 
 
-def _format_table(table: pa.Table, fmt: str) -> str:
-    rows = table.to_pylist()
-    if fmt == "json":
-        return json.dumps(rows, default=str)
-    if fmt == "csv":
-        import csv
-        import io
-
-        buf = io.StringIO()
-        writer = csv.writer(buf, lineterminator="\n")
-        writer.writerow(table.column_names)
-        for row in rows:
-            writer.writerow([_cell(v) for v in row.values()])
-        return buf.getvalue().rstrip("\n")
-    cols = table.column_names
-    cells = [[_cell(v) for v in row.values()] for row in rows]
-    widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(cols)]
-    out = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
-    out.append("  ".join("-" * w for w in widths))
-    out += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in cells]
-    out.append(f"({len(rows)} row{'s' if len(rows) != 1 else ''})")
-    return "\n".join(out)
-
-
-def _cell(v: object) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, list):
-        return "; ".join(map(str, v))
-    return str(v)
-
-
 @app.command()
 def runs(
     store: StoreOpt = DEFAULT_STORE,
@@ -217,7 +180,7 @@ def runs(
     from workbench.app.catalog import list_runs
 
     table = list_runs(store)
-    typer.echo(_format_table(table, "json" if json_out else "table"))
+    typer.echo(format_table(table, "json" if json_out else "table"))
     return EXIT_OK
 
 
@@ -246,7 +209,7 @@ def query(
     """Run SQL over the store's tables (runs, topics, frames, wrench, clouds, tf, poses, obstacles)."""
     from workbench.app.catalog import run_query
 
-    typer.echo(_format_table(run_query(store, sql), fmt.value))
+    typer.echo(format_table(run_query(store, sql), fmt.value))
     return EXIT_OK
 
 
@@ -312,7 +275,7 @@ def demo(
     import pyarrow as pa
 
     typer.echo("\nRuns in the store:")
-    typer.echo(_format_table(pa.Table.from_pylist(res.summary), "table"))
+    typer.echo(format_table(pa.Table.from_pylist(res.summary), "table"))
     typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
     typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
     bad = [r for r in res.ingest_results if r.status in ("failed", "damaged") or r.warnings]
@@ -332,15 +295,15 @@ def main(argv: list[str] | None = None) -> None:
         exc.show()
         code = exc.exit_code
     except click.exceptions.Abort:
-        _err("workbench: aborted")
+        echo_err("workbench: aborted")
         code = 130
     except WorkbenchError as exc:
         if show_traceback:
             raise
-        _err(f"workbench: error: {exc}")
+        echo_err(f"workbench: error: {exc}")
         code = exc.exit_code
     except KeyboardInterrupt:
-        _err("workbench: interrupted")
+        echo_err("workbench: interrupted")
         code = 130
     else:
         code = rv if isinstance(rv, int) else EXIT_OK

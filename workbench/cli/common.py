@@ -1,0 +1,65 @@
+"""Pieces every command shares: the store option, exit codes, table printing."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+__all__ = ["DEFAULT_STORE", "EXIT_DAMAGED", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "StoreOpt",
+           "echo_err", "format_table"]
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DAMAGED = 0, 1, 2, 3
+
+StoreOpt = Annotated[
+    Path,
+    typer.Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
+                 show_default=True),
+]
+DEFAULT_STORE = Path("workbench-store")
+
+
+def echo_err(text: str) -> None:
+    """Print one line to standard error."""
+    typer.echo(text, err=True)
+
+
+def format_table(table: pa.Table, fmt: str) -> str:
+    """Render an Arrow table as ``table`` (aligned text), ``csv`` or ``json`` (one array of objects)."""
+    rows = table.to_pylist()
+    if fmt == "json":
+        return json.dumps(rows, default=str)
+    if fmt == "csv":
+        import csv
+        import io
+
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(table.column_names)
+        for row in rows:
+            writer.writerow([cell(v) for v in row.values()])
+        return buf.getvalue().rstrip("\n")
+    cols = table.column_names
+    cells = [[cell(v) for v in row.values()] for row in rows]
+    widths = [max([len(c)] + [len(r[i]) for r in cells]) for i, c in enumerate(cols)]
+    out = ["  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
+    out.append("  ".join("-" * w for w in widths))
+    out += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in cells]
+    out.append(f"({len(rows)} row{'s' if len(rows) != 1 else ''})")
+    return "\n".join(out)
+
+
+def cell(v: object) -> str:
+    """One value as table/CSV text."""
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list):
+        return "; ".join(map(str, v))
+    return str(v)
