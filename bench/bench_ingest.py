@@ -138,23 +138,26 @@ def peak_rss_mib(path: Path, store: Path) -> float:
 
 
 def decode_ratio(repeat: int) -> tuple[float, float]:
-    """Median seconds of (vectorised decode, per-point struct loop) on one 100k-point cloud.
+    """Median seconds per 100k-point cloud of (vectorised decode, per-point struct loop).
 
-    Both produce the same thing: float32 xyz of every point (what the study's code unpacks)."""
+    Both produce the same thing: float32 xyz of every point (what the study's code unpacks). The
+    vectorised decoder runs over a stream of 24 distinct clouds (38 MB, more than the caches hold),
+    as in ingest; the loop is timed ``repeat`` times on one of them."""
     from workbench.decode import PointFieldSpec, pointcloud_from_buffer
 
     rng = np.random.default_rng(1)
-    pts = rng.normal(0, 1, (N_POINTS, 4)).astype(np.float32)
-    data = memoryview(pts.view(np.uint8).reshape(-1))
+    clouds = [memoryview(rng.normal(0, 1, (N_POINTS, 4)).astype(np.float32).view(np.uint8).reshape(-1))
+              for _ in range(24)]
     fields = [PointFieldSpec(n, 4 * i, 7) for i, n in enumerate(("x", "y", "z", "rgb"))]
     fast, slow = [], []
     for _ in range(repeat):
+        for data in clouds:
+            t = time.perf_counter()
+            pointcloud_from_buffer(fields, data, width=N_POINTS, height=1, point_step=16,
+                                   row_step=16 * N_POINTS, is_bigendian=False, extra_fields=False)
+            fast.append(time.perf_counter() - t)
         t = time.perf_counter()
-        pointcloud_from_buffer(fields, data, width=N_POINTS, height=1, point_step=16,
-                           row_step=16 * N_POINTS, is_bigendian=False, extra_fields=False)
-        fast.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        raw = bytes(data)
+        raw = bytes(clouds[0])
         out = [struct.unpack("fff", raw[i * 16:i * 16 + 12]) for i in range(N_POINTS)]
         np.asarray(out, dtype=np.float32)
         slow.append(time.perf_counter() - t)

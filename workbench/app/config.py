@@ -42,6 +42,9 @@ class IngestConfig:
     and falls back to the log time when the header stamp is zero; ``time_sources`` overrides it per
     topic. The viewing copy of each cloud is thinned to at most ``view_max_points`` points by an
     even stride, then points sharing a voxel of ``view_voxel_m`` are merged (their mean).
+    ``batch_rows`` sets how much is buffered before it is written: wrench rows per batch (frames: a
+    quarter of it; viewing-copy points: 100 times it, about 24 MB). The first write opens the run
+    and waits for the input's content hash, which is computed in a background thread meanwhile.
     """
 
     topics: tuple[str, ...] = ()

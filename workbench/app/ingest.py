@@ -10,7 +10,8 @@ from __future__ import annotations
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -101,12 +102,42 @@ class _TopicStats:
     sources: set[str] = field(default_factory=set)
 
 
+class _AlreadyStored(Exception):  # noqa: N818 - control flow inside this module only
+    """The input's run was committed meanwhile (another process, or a copy under another name)."""
+
+
+class _LazyRun:
+    """The run writer, opened on first use so that hashing the input overlaps with decoding it.
+
+    The run id (a content hash) is computed in a background thread; the writer, and with it the
+    run's lock and staging folder, is only needed at the first flush of a batch.
+    """
+
+    def __init__(self, store: Store, run_id: Future[str], force: bool, stack: ExitStack) -> None:
+        self.store = store
+        self.future = run_id
+        self.force = force
+        self.stack = stack
+        self._writer: RunWriter | None = None
+
+    @property
+    def run_id(self) -> str:
+        return self.future.result()
+
+    def writer(self) -> RunWriter:
+        if self._writer is None:
+            writer = self.stack.enter_context(self.store.begin_run(self.run_id, force=self.force))
+            if writer.already_committed and not self.force:
+                raise _AlreadyStored(self.run_id)
+            self._writer = writer
+        return self._writer
+
+
 class _RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
-    def __init__(self, writer: RunWriter, run_id: str, config: IngestConfig) -> None:
-        self.writer = writer
-        self.run_id = run_id
+    def __init__(self, run: _LazyRun, config: IngestConfig) -> None:
+        self.run = run
         self.config = config
         self.frame_rows: dict[str, list[Any]] = defaultdict(list)
         self.cloud_parts: list[tuple[str, int, int, np.ndarray]] = []
@@ -159,9 +190,9 @@ class _RunSink:
                                strict=True):
             rows[name].append(value)
         self.n_frames += 1
-        if len(rows["stamp_ns"]) >= 512:
+        if len(rows["stamp_ns"]) >= self.config.batch_rows // 4:
             self.flush_frames()
-        if self.cloud_points >= self.config.batch_rows * 8:
+        if self.cloud_points >= self.config.batch_rows * 100:
             self.flush_clouds()
         return source
 
@@ -183,7 +214,7 @@ class _RunSink:
     def _flush(self, table: str, rows: dict[str, list[Any]]) -> None:
         if not rows or not next(iter(rows.values())):
             return
-        self.writer.append(table, dict(rows))
+        self.run.writer().append(table, dict(rows))
         rows.clear()
 
     def flush_frames(self) -> None:
@@ -197,9 +228,7 @@ class _RunSink:
             return
         sizes = [p[3].shape[0] for p in self.cloud_parts]
         xyz = np.concatenate([p[3] for p in self.cloud_parts])
-        n = xyz.shape[0]
-        self.writer.append("clouds", {
-            "run_id": [self.run_id] * n,
+        self.run.writer().append("clouds", {
             "topic": np.repeat(np.array([p[0] for p in self.cloud_parts], dtype=object), sizes),
             "frame_index": np.repeat(np.array([p[1] for p in self.cloud_parts], dtype=np.int32), sizes),
             "stamp_ns": np.repeat(np.array([p[2] for p in self.cloud_parts], dtype=np.int64), sizes),
@@ -229,16 +258,17 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
         store = Store.open(store_root, create=True)
         files = input_files(path)
         key = InputKey.of(path)
-        run_id = None if force else store.lookup_input(key)
-        if run_id is None:
-            run_id = files.content_hash()
-            store.remember_input(key, run_id)
-        if store.has_run(run_id) and not force:
-            return IngestResult(path, "exists", run_id, "already ingested (use --force to redo)",
+        cached = None if force else store.lookup_input(key)
+        if cached is not None and store.has_run(cached):
+            return IngestResult(path, "exists", cached, "already ingested (use --force to redo)",
                                 seconds=time.perf_counter() - t0)
-        with open_bag(path) as reader:
-            return _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
-                                  progress, t0)
+        with ThreadPoolExecutor(max_workers=1) as hasher:
+            run_id: Future[str] = hasher.submit(files.content_hash)
+            with open_bag(path) as reader:
+                result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
+                                        progress, t0)
+            store.remember_input(key, run_id.result())
+            return result
     except BagError as err:
         return IngestResult(path, "failed", None, str(err), seconds=time.perf_counter() - t0)
     except OSError as err:
@@ -246,7 +276,7 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
                             seconds=time.perf_counter() - t0)
 
 
-def _ingest_reader(reader: Any, path: Path, store: Store, run_id: str, size_bytes: int,
+def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[str], size_bytes: int,
                    config: IngestConfig, force: bool, progress: Callable[[int], None] | None,
                    t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
@@ -266,92 +296,105 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id: str, size_byte
         st = stats.setdefault(con.topic, _TopicStats(con.msgtype))
         if con.n_announced is not None:
             st.n_announced = (st.n_announced or 0) + con.n_announced
-    decode_failures: Counter[str] = Counter()
 
-    with store.begin_run(run_id, force=force) as writer:
-        if writer.already_committed and not force:
-            return IngestResult(path, "exists", run_id, "already ingested (by another process)",
+    with ExitStack() as stack:
+        run = _LazyRun(store, run_id_future, force, stack)
+        try:
+            return _read_into(reader, run, path, stats, kinds, types, health, size_bytes, config,
+                              progress, t0)
+        except _AlreadyStored:
+            return IngestResult(path, "exists", run.run_id, "already ingested (same content)",
                                 seconds=time.perf_counter() - t0)
-        sink = _RunSink(writer, run_id, config)
-        n_read = 0
-        first_ns: int | None = None
-        last_ns: int | None = None
-        for msg in reader.messages():
-            n_read += 1
-            con = msg.connection
-            st = stats[con.topic]
-            st.n_read += 1
-            if first_ns is None or msg.log_time_ns < first_ns:
-                first_ns = msg.log_time_ns
-            if last_ns is None or msg.log_time_ns > last_ns:
-                last_ns = msg.log_time_ns
-            kind = kinds.get(con.id)
-            if kind is None:
-                continue
-            try:
-                source = _decode_into(sink, types, kind, msg)
-            except DecodeError as err:
-                decode_failures[f"{con.topic}: {err}"] += 1
-                continue
-            if source:
-                st.sources.add(source)
-            if progress is not None and n_read % 2048 == 0:
-                progress(n_read)
-        sink.flush_all()
-        for text, count in decode_failures.items():
-            health.warn(f"{count} message(s) not decoded on {text}")
 
-        n_announced = _announced_total(reader, stats)
-        if n_announced is not None and n_read < n_announced and not health.damaged:
-            health.warn(f"read {n_read} of {n_announced} announced messages")
-        summary = reader.summary
-        start_ns = summary.start_ns if summary.start_ns is not None else first_ns
-        end_ns = summary.end_ns if summary.end_ns is not None else last_ns
-        if first_ns is not None and (start_ns is None or first_ns < start_ns):
-            start_ns = first_ns
-        if last_ns is not None and (end_ns is None or last_ns > end_ns):
-            end_ns = last_ns
-        status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
-        selected_topics = {c.topic for c in connections if c.id in kinds}
-        topic_names = sorted(stats)
-        writer.append("topics", {
-            "run_id": [run_id] * len(topic_names),
-            "topic": topic_names,
-            "msgtype": [stats[t].msgtype for t in topic_names],
-            "n_messages": [stats[t].n_read for t in topic_names],
-            "n_announced": [stats[t].n_announced for t in topic_names],
-            "time_source": [_source_label(stats[t].sources) for t in topic_names],
-            "selected": [t in selected_topics for t in topic_names],
-            "decodable": [not any(c.topic == t and c.id in types.undecodable for c in connections)
-                          for t in topic_names],
-            "note": [None] * len(topic_names),
-        })
-        config_json = _json(config_to_dict(config))
-        writer.append("runs", {
-            "run_id": [run_id],
-            "source_path": [str(path.resolve())],
-            "format": [summary.format],
-            "storage": [summary.storage],
-            "compression": [summary.compression],
-            "size_bytes": [size_bytes],
-            "start_ns": [start_ns],
-            "end_ns": [end_ns],
-            "duration_s": [((end_ns - start_ns) / 1e9) if start_ns is not None and end_ns is not None
-                           else 0.0],
-            "n_messages_announced": [n_announced],
-            "n_messages_read": [n_read],
-            "n_frames": [sink.n_frames],
-            "n_wrench": [sink.n_wrench],
-            "health": [status_health],
-            "warnings": [list(health.warnings)],
-            "ingested_at_ns": [time.time_ns()],
-            "workbench_version": [__version__],
-            "config_json": [config_json],
-            "features_config_hash": [None],
-        })
-        writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
-                              versions=package_versions())
-        writer.commit()
+
+def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicStats],
+               kinds: dict[int, Kind], types: MessageTypes, health: Health, size_bytes: int,
+               config: IngestConfig, progress: Callable[[int], None] | None,
+               t0: float) -> IngestResult:
+    connections: tuple[Connection, ...] = reader.connections
+    decode_failures: Counter[str] = Counter()
+    sink = _RunSink(run, config)
+    n_read = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    for msg in reader.messages():
+        n_read += 1
+        con = msg.connection
+        st = stats[con.topic]
+        st.n_read += 1
+        if first_ns is None or msg.log_time_ns < first_ns:
+            first_ns = msg.log_time_ns
+        if last_ns is None or msg.log_time_ns > last_ns:
+            last_ns = msg.log_time_ns
+        kind = kinds.get(con.id)
+        if kind is None:
+            continue
+        try:
+            source = _decode_into(sink, types, kind, msg)
+        except DecodeError as err:
+            decode_failures[f"{con.topic}: {err}"] += 1
+            continue
+        if source:
+            st.sources.add(source)
+        if progress is not None and n_read % 2048 == 0:
+            progress(n_read)
+    sink.flush_all()
+    for text, count in decode_failures.items():
+        health.warn(f"{count} message(s) not decoded on {text}")
+
+    n_announced = _announced_total(reader, stats)
+    if n_announced is not None and n_read < n_announced and not health.damaged:
+        health.warn(f"read {n_read} of {n_announced} announced messages")
+    summary = reader.summary
+    start_ns = summary.start_ns if summary.start_ns is not None else first_ns
+    end_ns = summary.end_ns if summary.end_ns is not None else last_ns
+    if first_ns is not None and (start_ns is None or first_ns < start_ns):
+        start_ns = first_ns
+    if last_ns is not None and (end_ns is None or last_ns > end_ns):
+        end_ns = last_ns
+    status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
+    selected_topics = {c.topic for c in connections if c.id in kinds}
+    topic_names = sorted(stats)
+    run_id = run.run_id
+    writer = run.writer()
+    writer.append("topics", {
+        "run_id": [run_id] * len(topic_names),
+        "topic": topic_names,
+        "msgtype": [stats[t].msgtype for t in topic_names],
+        "n_messages": [stats[t].n_read for t in topic_names],
+        "n_announced": [stats[t].n_announced for t in topic_names],
+        "time_source": [_source_label(stats[t].sources) for t in topic_names],
+        "selected": [t in selected_topics for t in topic_names],
+        "decodable": [not any(c.topic == t and c.id in types.undecodable for c in connections)
+                      for t in topic_names],
+        "note": [None] * len(topic_names),
+    })
+    config_json = _json(config_to_dict(config))
+    writer.append("runs", {
+        "run_id": [run_id],
+        "source_path": [str(path.resolve())],
+        "format": [summary.format],
+        "storage": [summary.storage],
+        "compression": [summary.compression],
+        "size_bytes": [size_bytes],
+        "start_ns": [start_ns],
+        "end_ns": [end_ns],
+        "duration_s": [((end_ns - start_ns) / 1e9) if start_ns is not None and end_ns is not None
+                       else 0.0],
+        "n_messages_announced": [n_announced],
+        "n_messages_read": [n_read],
+        "n_frames": [sink.n_frames],
+        "n_wrench": [sink.n_wrench],
+        "health": [status_health],
+        "warnings": [list(health.warnings)],
+        "ingested_at_ns": [time.time_ns()],
+        "workbench_version": [__version__],
+        "config_json": [config_json],
+        "features_config_hash": [None],
+    })
+    writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
+                          versions=package_versions())
+    writer.commit()
     status: Status = "damaged" if health.damaged else "ingested"
     return IngestResult(path, status, run_id, "; ".join(health.warnings), sink.n_frames, sink.n_wrench,
                         n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0)

@@ -127,6 +127,36 @@ def _as_float32(col: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
         return col.astype(np.float32)
 
 
+
+_NATIVE_F4 = np.dtype(np.float32)
+
+
+def _packed_xyz(layout: dict[str, _Field], buf: npt.NDArray[np.uint8], n: int, point_step: int,
+                contiguous_rows: bool) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_] | None] | None:
+    """Fast path for the common layout: x, y, z native float32 next to each other in each point.
+
+    One strided copy of the three columns, one finiteness test over the copy; ``None`` when the
+    layout is anything else (the general path handles it).
+    """
+    x, y, z = layout["x"], layout["y"], layout["z"]
+    if not (contiguous_rows and n > 0 and buf.size >= n * point_step
+            and y.offset == x.offset + 4 and z.offset == x.offset + 8
+            and x.count == y.count == z.count == 1
+            and x.dtype == y.dtype == z.dtype == _NATIVE_F4):
+        return None
+    # Copying 12-byte void items is about 4x faster than a strided float32 (n, 3) copy, and always
+    # copies (the result never aliases the message buffer).
+    triple = np.dtype({"names": ["p"], "formats": ["V12"], "offsets": [x.offset], "itemsize": point_step})
+    raw = np.ndarray(shape=(n,), dtype=triple, buffer=buf)["p"].copy()
+    xyz = raw.view(np.float32).reshape(n, 3)
+    finite = np.isfinite(xyz)
+    if finite.all():
+        return xyz, None
+    # Column ANDs and compaction of the 12-byte items: ~8x faster than all(axis=1) and row indexing.
+    valid: npt.NDArray[np.bool_] = finite[:, 0] & finite[:, 1] & finite[:, 2]
+    return raw[valid].view(np.float32).reshape(-1, 3), valid
+
+
 def pointcloud_from_buffer(
     fields: Sequence[PointFieldLike],
     data: memoryview | bytes | bytearray | npt.NDArray[np.uint8],
@@ -198,16 +228,22 @@ def pointcloud_from_buffer(
             col = col[..., 0]
         return col.reshape(-1)  # a view for 1-D records, a copy for padded rows
 
-    # Validity is judged in float32: a float64 beyond float32 range is no usable point either.
-    cx, cy, cz = (_as_float32(column(c)) for c in ("x", "y", "z"))
-    valid = np.isfinite(cx)
-    valid &= np.isfinite(cy)
-    valid &= np.isfinite(cz)
-    n_valid = int(np.count_nonzero(valid))
-    mask: npt.NDArray[np.bool_] | None = None if n_valid == n else valid
-    xyz = np.empty((n_valid, 3), dtype=np.float32)
-    for i, col in enumerate((cx, cy, cz)):
-        xyz[:, i] = col if mask is None else col[mask]
+    mask: npt.NDArray[np.bool_] | None
+    fast = _packed_xyz(layout, buf, n, point_step, height == 1 or row_step == row_bytes)
+    if fast is not None:
+        xyz, mask = fast
+        n_valid = xyz.shape[0]
+    else:
+        # Validity is judged in float32: a float64 beyond float32 range is no usable point either.
+        cx, cy, cz = (_as_float32(column(c)) for c in ("x", "y", "z"))
+        valid = np.isfinite(cx)
+        valid &= np.isfinite(cy)
+        valid &= np.isfinite(cz)
+        n_valid = int(np.count_nonzero(valid))
+        mask = None if n_valid == n else valid
+        xyz = np.empty((n_valid, 3), dtype=np.float32)
+        for i, col in enumerate((cx, cy, cz)):
+            xyz[:, i] = col if mask is None else col[mask]
 
     out: dict[str, npt.NDArray[np.generic]] = {}
     if not extra_fields:
