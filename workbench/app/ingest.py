@@ -20,6 +20,7 @@ import numpy as np
 
 from workbench import __version__
 from workbench.app.config import IngestConfig
+from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
 from workbench.app.provenance import input_files, package_versions
 from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_to_dict
 from workbench.decode import (
@@ -67,6 +68,8 @@ class IngestResult:
     n_announced: int | None = None
     warnings: tuple[str, ...] = ()
     seconds: float = 0.0
+    n_obstacles: int | None = None
+    features_s: float = 0.0
 
 
 def select_connections(connections: Sequence[Connection], config: IngestConfig) -> dict[int, Kind]:
@@ -119,6 +122,7 @@ class _LazyRun:
         self.force = force
         self.stack = stack
         self._writer: RunWriter | None = None
+        self._features: RunWriter | None = None
 
     @property
     def run_id(self) -> str:
@@ -132,13 +136,22 @@ class _LazyRun:
             self._writer = writer
         return self._writer
 
+    def features_writer(self, key: str) -> RunWriter:
+        """The writer of this run's features under config ``key`` (replaces stale ones)."""
+        if self._features is None:
+            self.writer()
+            self._features = self.stack.enter_context(
+                self.store.begin_run(self.run_id, scope_key=key, force=True))
+        return self._features
+
 
 class _RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
-    def __init__(self, run: _LazyRun, config: IngestConfig) -> None:
+    def __init__(self, run: _LazyRun, config: IngestConfig, features: FeatureSink | None) -> None:
         self.run = run
         self.config = config
+        self.features = features
         self.frame_rows: dict[str, list[Any]] = defaultdict(list)
         self.cloud_parts: list[tuple[str, int, int, np.ndarray]] = []
         self.cloud_points = 0
@@ -189,6 +202,8 @@ class _RunSink:
         for name, value in zip(("x_min", "x_max", "y_min", "y_max", "z_min", "z_max"), bounds,
                                strict=True):
             rows[name].append(value)
+        if self.features is not None:
+            self.features.add_cloud(self.n_frames, stamp_ns, topic, cloud)
         self.n_frames += 1
         if len(rows["stamp_ns"]) >= self.config.batch_rows // 4:
             self.flush_frames()
@@ -246,12 +261,16 @@ class _RunSink:
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
+               perception: PerceptionConfig | None = None,
                progress: Callable[[int], None] | None = None) -> IngestResult:
     """Ingest one bag input into the store at ``store_root``; never raises for bad input.
 
     Returns ``failed`` (nothing stored) when the input cannot be opened, ``damaged`` when only part
     of it could be read (what was read is stored, with the health record), ``exists`` when this
-    exact content is already in the store (``force`` re-ingests it).
+    exact content is already in the store (``force`` re-ingests it). With ``perception`` the
+    features of every frame are computed in the same pass and committed after the run; a run stored
+    without features for that config (an earlier ``--no-features`` ingest, or a crash between the two
+    commits) gets them from :func:`workbench.app.perception.compute_features`.
     """
     t0 = time.perf_counter()
     try:
@@ -260,13 +279,16 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
         key = InputKey.of(path)
         cached = None if force else store.lookup_input(key)
         if cached is not None and store.has_run(cached):
-            return IngestResult(path, "exists", cached, "already ingested (use --force to redo)",
-                                seconds=time.perf_counter() - t0)
+            note = "already ingested (use --force to redo)"
+            if perception is not None and not store.has_run(cached, scope_key=perception.key):
+                [feat] = compute_features(store_root, perception, [cached])
+                note += f"; features {feat.status}" + (f": {feat.message}" if feat.message else "")
+            return IngestResult(path, "exists", cached, note, seconds=time.perf_counter() - t0)
         with ThreadPoolExecutor(max_workers=1) as hasher:
             run_id: Future[str] = hasher.submit(files.content_hash)
             with open_bag(path) as reader:
                 result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
-                                        progress, t0)
+                                        perception, progress, t0)
             store.remember_input(key, run_id.result())
             return result
     except BagError as err:
@@ -277,8 +299,8 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
 
 
 def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[str], size_bytes: int,
-                   config: IngestConfig, force: bool, progress: Callable[[int], None] | None,
-                   t0: float) -> IngestResult:
+                   config: IngestConfig, force: bool, perception: PerceptionConfig | None,
+                   progress: Callable[[int], None] | None, t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
     health: Health = reader.health
     types = MessageTypes(connections)
@@ -301,7 +323,7 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[
         run = _LazyRun(store, run_id_future, force, stack)
         try:
             return _read_into(reader, run, path, stats, kinds, types, health, size_bytes, config,
-                              progress, t0)
+                              perception, progress, t0)
         except _AlreadyStored:
             return IngestResult(path, "exists", run.run_id, "already ingested (same content)",
                                 seconds=time.perf_counter() - t0)
@@ -309,11 +331,15 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[
 
 def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicStats],
                kinds: dict[int, Kind], types: MessageTypes, health: Health, size_bytes: int,
-               config: IngestConfig, progress: Callable[[int], None] | None,
-               t0: float) -> IngestResult:
+               config: IngestConfig, perception: PerceptionConfig | None,
+               progress: Callable[[int], None] | None, t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
     decode_failures: Counter[str] = Counter()
-    sink = _RunSink(run, config)
+    features = None
+    if perception is not None:
+        key = perception.key
+        features = FeatureSink(perception, lambda: run.features_writer(key), health)
+    sink = _RunSink(run, config, features)
     n_read = 0
     first_ns: int | None = None
     last_ns: int | None = None
@@ -390,14 +416,18 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         "ingested_at_ns": [time.time_ns()],
         "workbench_version": [__version__],
         "config_json": [config_json],
-        "features_config_hash": [None],
+        "features_config_hash": [None if perception is None else perception.key],
     })
     writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
                           versions=package_versions())
     writer.commit()
+    if features is not None:
+        features.finish({"source_path": str(path.resolve())})
     status: Status = "damaged" if health.damaged else "ingested"
     return IngestResult(path, status, run_id, "; ".join(health.warnings), sink.n_frames, sink.n_wrench,
-                        n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0)
+                        n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0,
+                        features.n_obstacles if features is not None else None,
+                        features.seconds if features is not None else 0.0)
 
 
 def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessage) -> str:
@@ -409,7 +439,10 @@ def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessag
         return sink.add_wrench(msg, topic, w.header_stamp_ns, w.frame_id, w.force_n, w.torque_nm)
     if kind in ("tf", "tf_static"):
         rows = sink.tf_rows
-        for t in decode_tf(msg, types, static=kind == "tf_static"):
+        transforms = decode_tf(msg, types, static=kind == "tf_static")
+        if sink.features is not None:
+            sink.features.add_transforms(transforms)
+        for t in transforms:
             rows["stamp_ns"].append(t.stamp_ns)
             rows["parent_frame"].append(t.parent_frame)
             rows["child_frame"].append(t.child_frame)
@@ -472,29 +505,28 @@ def check_topics(paths: Iterable[Path], topics: Sequence[str]) -> None:
 
 
 def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, force: bool = False,
-           jobs: int = 1, features: bool = True,
+           jobs: int = 1, perception: PerceptionConfig | None = None,
            on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
     """Ingest every bag found under ``paths`` (files and folders, searched recursively).
 
     Inputs are processed in ``jobs`` worker processes; results come back in input order and are
-    also passed to ``on_result`` as each finishes. ``features`` computes the perception features of
-    every frame after the run is stored (``False``: decoded data only; ``workbench features`` can
-    compute them later).
+    also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
+    frame with that config (``None``: decoded data only; ``workbench features`` can add them later).
     """
-    del features  # perception features are wired in by the perception issue (#3)
     bags = find_bags(list(paths))
     check_topics(bags, config.topics)
     Store.open(store_root, create=True)
     results: list[IngestResult] = []
     if jobs <= 1 or len(bags) <= 1:
         for bag in bags:
-            res = ingest_one(bag, store_root, config, force=force)
+            res = ingest_one(bag, store_root, config, force=force, perception=perception)
             results.append(res)
             if on_result is not None:
                 on_result(res)
         return results
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(ingest_one, bag, store_root, config, force=force) for bag in bags]
+        futures = [pool.submit(ingest_one, bag, store_root, config, force=force, perception=perception)
+                   for bag in bags]
         for fut in futures:
             res = fut.result()
             results.append(res)

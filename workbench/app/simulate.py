@@ -14,6 +14,7 @@ from pathlib import Path
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import IngestResult, ingest
+from workbench.app.perception import PerceptionConfig
 from workbench.core import load_config
 from workbench.sim import BagFormatName, SimConfig, simulate_campaign
 from workbench.store import Store
@@ -57,12 +58,16 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
     stage_s["simulate"] = time.perf_counter() - t
     t = time.perf_counter()
     say(f"ingesting {len(bags)} bags into {store_dir}")
-    results = ingest(bags, store_dir, IngestConfig(), jobs=jobs)
+    results = ingest(bags, store_dir, IngestConfig(), jobs=jobs, perception=PerceptionConfig())
     stage_s["ingest"] = time.perf_counter() - t
     store = Store.open(store_dir, readonly=True)
     summary = store.query(
-        "SELECT r.source_path, r.n_frames, r.n_wrench, r.health, "
-        "round(max(sqrt(w.fx*w.fx + w.fy*w.fy + w.fz*w.fz)), 2) AS peak_force_n "
-        "FROM runs r LEFT JOIN wrench w USING (run_id) "
-        "GROUP BY ALL ORDER BY r.source_path").to_pylist()
+        "WITH peak AS (SELECT run_id, max(sqrt(fx*fx + fy*fy + fz*fz)) AS f FROM wrench GROUP BY run_id), "
+        "target AS (SELECT run_id, count(*) AS n_target, median(volume_m3) AS v, median(theta_rad) AS th "
+        "FROM obstacles WHERE is_target GROUP BY run_id) "
+        "SELECT regexp_extract(r.source_path, '[^/]+$') AS run, r.n_frames, r.health, "
+        "round(peak.f, 2) AS peak_force_n, target.n_target AS target_frames, "
+        "round(target.v * 1000, 2) AS volume_l, round(degrees(target.th), 1) AS theta_deg "
+        "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
+        "ORDER BY run").to_pylist()
     return DemoResult(out_dir, bags, store_dir, results, stage_s, summary)

@@ -68,6 +68,8 @@ def _status_line(res: IngestResult) -> str:
     if res.status == "failed":
         return f"{label:8} {res.message}"
     counts = f"frames={res.n_frames} wrench={res.n_wrench}"
+    if res.n_obstacles is not None:
+        counts += f" obstacles={res.n_obstacles}"
     read = f"read={res.n_read}" + (f"/{res.n_announced}" if res.n_announced is not None else "")
     head = f"{label:8} {res.path}  run={res.run_id}"
     if res.status == "exists":
@@ -92,6 +94,9 @@ def ingest(
     no_features: Annotated[bool, typer.Option("--no-features",
                                               help="Store decoded data only; compute features later.")]
     = False,
+    profile: Annotated[str | None, typer.Option("--profile", help="Feature profile: paper (default) or "
+                                                "study-code (the published code's parameters).")]
+    = None,
 ) -> int:
     """Read bags into the store: runs, topics, frames, wrench, tf, poses and a viewing copy of clouds."""
     from workbench.app.config import load_ingest_config
@@ -101,7 +106,12 @@ def ingest(
     if topics:
         overrides["topics"] = [t for item in topics for t in item.split(",") if t]
     cfg = load_ingest_config(config, overrides)
-    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, features=not no_features,
+    perception = None
+    if not no_features:
+        from workbench.app.perception import load_perception_config
+
+        perception = load_perception_config(config, profile)
+    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, perception=perception,
                          on_result=lambda r: typer.echo(_status_line(r)))
     if not results:
         raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
@@ -112,6 +122,31 @@ def ingest(
     if any(r.status == "damaged" for r in results):
         return EXIT_DAMAGED
     return EXIT_OK
+
+
+@app.command()
+def features(
+    store: StoreOpt = DEFAULT_STORE,
+    runs_: Annotated[list[str] | None, typer.Option("--runs", help="Run ids (default: every run).")]
+    = None,
+    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([features], [frames]).")]
+    = None,
+    profile: Annotated[str | None, typer.Option("--profile", help="paper (default) or study-code.")]
+    = None,
+    force: Annotated[bool, typer.Option("--force", help="Recompute features that exist.")] = False,
+) -> int:
+    """Compute perception features (the obstacles table) for stored runs, re-reading their bags."""
+    from workbench.app.perception import compute_features, load_perception_config
+
+    cfg = load_perception_config(config, profile)
+    typer.echo(f"feature config {cfg.key}")
+
+    def line(r: object) -> None:
+        typer.echo(f"{r.status:8} {r.run_id}  frames={r.n_frames} obstacles={r.n_obstacles} "  # type: ignore[attr-defined]
+                   f"({r.seconds:.1f} s) {r.message}")  # type: ignore[attr-defined]
+
+    results = compute_features(store, cfg, runs_, force=force, on_result=line)
+    return EXIT_FAILURE if any(r.status == "failed" for r in results) else EXIT_OK
 
 
 @app.command()

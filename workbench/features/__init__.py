@@ -1,8 +1,84 @@
-"""features: pure perception kernels (normals, ground, clusters, ellipsoid, surface, VPP, push events).
+"""features: pure perception kernels (normals, ground, clusters, ellipsoid, surface, VPP).
 
-Kernels take and return plain arrays or frozen dataclasses; they never read files or print.
+Arrays in, arrays or frozen dataclasses out; no file access, no printing. The entry point is
+:func:`compute_frame_features` with a :class:`FeatureConfig` (``PROFILES["paper"]`` by default); the
+stages are public kernels in their own modules.
 """
 
+from workbench.features.box import Box, bounding_box
+from workbench.features.clusters import cluster_obstacles, refine_by_height
+from workbench.features.config import (
+    PROFILES,
+    ClusterConfig,
+    CropConfig,
+    FeatureConfig,
+    GroundConfig,
+    NormalsConfig,
+    SurfaceConfig,
+    TargetConfig,
+    VppConfig,
+)
+from workbench.features.ellipsoid import EllipsoidFit, fit_ellipsoid
+from workbench.features.frame import (
+    LABEL_GROUND,
+    LABEL_OUTSIDE,
+    LABEL_REJECTED,
+    FrameFeatures,
+    ObstacleFeatures,
+    compute_frame_features,
+)
+from workbench.features.ground import GroundSegmentation, ground_normal, segment_ground
+from workbench.features.normals import estimate_normals, smallest_eigenvectors
 from workbench.features.pointcloud import VoxelGrid, as_points, crop_points, rigid_transform, voxel_downsample
+from workbench.features.robot import RobotProfile
+from workbench.features.surface import (
+    SurfaceAngles,
+    mean_normal,
+    plane_normal,
+    surface_normal_angles,
+    surface_points,
+)
+from workbench.features.vpp import select_target, vpp_class, vpp_score
 
-__all__ = ["VoxelGrid", "as_points", "crop_points", "rigid_transform", "voxel_downsample"]
+__all__ = [
+    "LABEL_GROUND",
+    "LABEL_OUTSIDE",
+    "LABEL_REJECTED",
+    "PROFILES",
+    "Box",
+    "ClusterConfig",
+    "CropConfig",
+    "EllipsoidFit",
+    "FeatureConfig",
+    "FrameFeatures",
+    "GroundConfig",
+    "GroundSegmentation",
+    "NormalsConfig",
+    "ObstacleFeatures",
+    "RobotProfile",
+    "SurfaceAngles",
+    "SurfaceConfig",
+    "TargetConfig",
+    "VoxelGrid",
+    "VppConfig",
+    "as_points",
+    "bounding_box",
+    "cluster_obstacles",
+    "compute_frame_features",
+    "crop_points",
+    "estimate_normals",
+    "fit_ellipsoid",
+    "ground_normal",
+    "mean_normal",
+    "plane_normal",
+    "refine_by_height",
+    "rigid_transform",
+    "segment_ground",
+    "select_target",
+    "smallest_eigenvectors",
+    "surface_normal_angles",
+    "surface_points",
+    "voxel_downsample",
+    "vpp_class",
+    "vpp_score",
+]

@@ -1,0 +1,86 @@
+"""Perception in ingest and `workbench features`: simulated campaigns behave as in the study."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from workbench.app.config import IngestConfig
+from workbench.app.ingest import ingest
+from workbench.app.perception import PerceptionConfig, compute_features
+from workbench.app.simulate import simulate
+from workbench.sim import SimConfig
+from workbench.store import Store
+
+COLUMNS = "run_id, frame_index, stamp_ns, obstacle, is_target, cx, cy, volume_m3, theta_rad, vpp_class"
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+    """18 simulated runs: every rock of the study's table, uphill, flat and downhill."""
+    out = tmp_path_factory.mktemp("campaign")
+    return simulate(18, out, "ros2-mcap", 3, SimConfig(), 2)
+
+
+@pytest.mark.slow
+def test_features_computed_at_ingest_equal_features_recomputed_later(campaign: list[Path],
+                                                                     tmp_path: Path) -> None:
+    bags = campaign[:3]
+    cfg = PerceptionConfig()
+    ingest(bags, tmp_path / "a", IngestConfig(), perception=cfg)
+    ingest(bags, tmp_path / "b", IngestConfig(), perception=None)
+    assert Store.open(tmp_path / "b").query("SELECT count(*) AS n FROM obstacles").to_pylist() == [{"n": 0}]
+    results = compute_features(tmp_path / "b", cfg)
+    assert [r.status for r in results] == ["computed"] * 3
+    sql = f"SELECT {COLUMNS}, config_hash FROM obstacles ORDER BY run_id, frame_index, obstacle"
+    rows_a = Store.open(tmp_path / "a").query(sql).to_pylist()
+    rows_b = Store.open(tmp_path / "b").query(sql).to_pylist()
+    assert rows_a
+    assert rows_a == rows_b
+    assert {r["config_hash"] for r in rows_a} == {cfg.key}
+    again = compute_features(tmp_path / "b", cfg)
+    assert [r.status for r in again] == ["exists"] * 3
+
+
+@pytest.mark.slow
+def test_reingesting_a_run_stored_without_features_adds_them(campaign: list[Path], tmp_path: Path) -> None:
+    bag = campaign[:1]
+    ingest(bag, tmp_path / "s", IngestConfig(), perception=None)
+    [res] = ingest(bag, tmp_path / "s", IngestConfig(), perception=PerceptionConfig())
+    assert res.status == "exists"
+    assert "features computed" in res.message
+    n = Store.open(tmp_path / "s").query("SELECT count(*) AS n FROM obstacles WHERE is_target").to_pylist()
+    assert n[0]["n"] > 0
+
+
+@pytest.mark.slow
+def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Path], tmp_path: Path) -> None:
+    import json
+
+    ingest(campaign, tmp_path / "s", IngestConfig(), jobs=2, perception=PerceptionConfig())
+    store = Store.open(tmp_path / "s")
+    rows = store.query(
+        "SELECT r.source_path, median(o.theta_rad) AS theta, median(o.volume_m3) AS volume "
+        "FROM obstacles o JOIN runs r USING (run_id) WHERE o.is_target GROUP BY ALL").to_pylist()
+    truth = {}
+    for bag in campaign:
+        name = bag.name.split(".")[0]
+        truth[name] = json.loads((bag.parent / f"{name}.truth.json").read_text())
+    by_terrain: dict[str, list[float]] = {"uphill": [], "flat": [], "downhill": []}
+    by_mass: list[tuple[float, float]] = []
+    for row in rows:
+        t = truth[Path(row["source_path"]).name.split(".")[0]]
+        by_terrain[t["terrain"]].append(row["theta"])
+        by_mass.append((t["mass_kg"], row["volume"]))
+    assert len(rows) >= 16, "most runs have a target obstacle"
+    mean = {k: sum(v) / len(v) for k, v in by_terrain.items()}
+    assert mean["uphill"] > mean["flat"] > mean["downhill"]
+    import math
+
+    assert abs(mean["flat"] - math.pi / 2) < math.radians(3)
+    # volume ranks follow rock size (mass): the heaviest third is larger than the lightest third
+    by_mass.sort()
+    light = [v for _, v in by_mass[: len(by_mass) // 3]]
+    heavy = [v for _, v in by_mass[-len(by_mass) // 3:]]
+    assert min(heavy) > max(light)
