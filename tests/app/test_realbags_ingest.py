@@ -8,6 +8,7 @@ import pytest
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import IngestResult, ingest
+from workbench.app.perception import PerceptionConfig
 from workbench.store import Store
 
 
@@ -19,7 +20,7 @@ def ingested(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Ingest
         pytest.skip(f"{REALBAGS} not present: the real-bag tests need ../shared/realbags")
     store = tmp_path_factory.mktemp("realstore")
     folders = [p for p in sorted(REALBAGS.iterdir()) if p.is_dir() and p.name != "mcap-conformance"]
-    results = ingest(folders, store, IngestConfig())
+    results = ingest(folders, store, IngestConfig(), perception=PerceptionConfig())
     return {str(r.path.relative_to(REALBAGS)): r for r in results}, store
 
 
@@ -79,3 +80,21 @@ def test_truncated_real_bag_is_flagged_damaged(ingested: tuple[dict[str, IngestR
     res = results["ros1-webviz-fixtures/invalid.bag"]
     assert res.status == "damaged"
     assert _run(store, res.run_id)["health"] == "damaged"
+
+
+def test_real_point_clouds_go_through_perception_with_finite_features(ingested: Ingested) -> None:
+    _, root = ingested
+    store = Store.open(root)
+    key = PerceptionConfig().key
+    with_frames = store.query("SELECT run_id, n_frames FROM runs WHERE n_frames > 0").to_pylist()
+    assert len(with_frames) >= 5
+    for run in with_frames:
+        manifest = store.manifest(run["run_id"], scope_key=key)
+        assert manifest["provenance"]["n_frames"] == run["n_frames"]
+    numeric = ["cx", "cy", "cz", "dx", "dy", "dz", "volume_m3", "shape_rms", "shape_score", "theta_rad",
+               "slope_rad", "g"]
+    checks = " AND ".join(f"isfinite({c})" for c in numeric)
+    [row] = store.query(f"SELECT count(*) AS n, count(*) FILTER (WHERE {checks}) AS finite, "
+                        "count(*) FILTER (WHERE vpp_class IN ('S', 'P', 'O')) AS classed "
+                        "FROM obstacles").to_pylist()
+    assert row["n"] == row["finite"] == row["classed"]

@@ -261,7 +261,7 @@ class _RunSink:
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
-               perception: PerceptionConfig | None = None,
+               perception: PerceptionConfig | None = None, frame_workers: int = 0,
                progress: Callable[[int], None] | None = None) -> IngestResult:
     """Ingest one bag input into the store at ``store_root``; never raises for bad input.
 
@@ -284,11 +284,18 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
                 [feat] = compute_features(store_root, perception, [cached])
                 note += f"; features {feat.status}" + (f": {feat.message}" if feat.message else "")
             return IngestResult(path, "exists", cached, note, seconds=time.perf_counter() - t0)
-        with ThreadPoolExecutor(max_workers=1) as hasher:
+        with open_bag(path) as reader, ExitStack() as stack:
+            features = None
+            if perception is not None:
+                pkey = perception.key
+                box: list[_LazyRun] = []
+                features = FeatureSink(perception, lambda: box[0].features_writer(pkey), reader.health,
+                                       workers=frame_workers)
+                stack.callback(features.close)
+            hasher = stack.enter_context(ThreadPoolExecutor(max_workers=1))
             run_id: Future[str] = hasher.submit(files.content_hash)
-            with open_bag(path) as reader:
-                result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
-                                        perception, progress, t0)
+            result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
+                                    features, box if features is not None else [], progress, t0)
             store.remember_input(key, run_id.result())
             return result
     except BagError as err:
@@ -299,8 +306,9 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
 
 
 def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[str], size_bytes: int,
-                   config: IngestConfig, force: bool, perception: PerceptionConfig | None,
-                   progress: Callable[[int], None] | None, t0: float) -> IngestResult:
+                   config: IngestConfig, force: bool, features: FeatureSink | None,
+                   run_box: list[_LazyRun], progress: Callable[[int], None] | None,
+                   t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
     health: Health = reader.health
     types = MessageTypes(connections)
@@ -321,9 +329,10 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[
 
     with ExitStack() as stack:
         run = _LazyRun(store, run_id_future, force, stack)
+        run_box.append(run)
         try:
             return _read_into(reader, run, path, stats, kinds, types, health, size_bytes, config,
-                              perception, progress, t0)
+                              features, progress, t0)
         except _AlreadyStored:
             return IngestResult(path, "exists", run.run_id, "already ingested (same content)",
                                 seconds=time.perf_counter() - t0)
@@ -331,14 +340,10 @@ def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[
 
 def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicStats],
                kinds: dict[int, Kind], types: MessageTypes, health: Health, size_bytes: int,
-               config: IngestConfig, perception: PerceptionConfig | None,
+               config: IngestConfig, features: FeatureSink | None,
                progress: Callable[[int], None] | None, t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
     decode_failures: Counter[str] = Counter()
-    features = None
-    if perception is not None:
-        key = perception.key
-        features = FeatureSink(perception, lambda: run.features_writer(key), health)
     sink = _RunSink(run, config, features)
     n_read = 0
     first_ns: int | None = None
@@ -416,7 +421,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         "ingested_at_ns": [time.time_ns()],
         "workbench_version": [__version__],
         "config_json": [config_json],
-        "features_config_hash": [None if perception is None else perception.key],
+        "features_config_hash": [None if features is None else features.key],
     })
     writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
                           versions=package_versions())
@@ -519,7 +524,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     results: list[IngestResult] = []
     if jobs <= 1 or len(bags) <= 1:
         for bag in bags:
-            res = ingest_one(bag, store_root, config, force=force, perception=perception)
+            res = ingest_one(bag, store_root, config, force=force, perception=perception,
+                             frame_workers=jobs if jobs > 1 else 0)
             results.append(res)
             if on_result is not None:
                 on_result(res)

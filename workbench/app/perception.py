@@ -10,9 +10,11 @@ features scope, keyed by the hash of the feature config, so several configs coex
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +25,7 @@ import numpy.typing as npt
 
 from workbench.core import DecodeError, Interval, WorkbenchError, config_hash, load_config, validate_dataclass
 from workbench.decode import MessageTypes, PointCloud, TransformBuffer, decode_pointcloud2, decode_tf
-from workbench.features import FeatureConfig, compute_frame_features
+from workbench.features import FeatureConfig, FrameFeatures, compute_frame_features
 from workbench.io import Health, open_bag
 from workbench.store import RunWriter, Store
 
@@ -106,7 +108,17 @@ class FeatureSink:
     """
 
     def __init__(self, config: PerceptionConfig, writer: Callable[[], RunWriter], health: Health,
-                 batch_rows: int = 4096) -> None:
+                 batch_rows: int = 4096, workers: int = 0) -> None:
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+        self._pending: deque[tuple[int, int, str, Future[FrameFeatures]]] = deque()
+        if workers > 1:
+            # Fork before any other thread of ours starts (the caller makes the sink first); every
+            # worker is started by the warm-up, so none is forked later beside the hashing thread.
+            self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                                             initializer=_init_worker)
+            for fut in [self._pool.submit(_warm_up) for _ in range(workers)]:
+                fut.result()
         self.config = config
         self.key = config.key
         self._writer = writer
@@ -143,8 +155,20 @@ class FeatureSink:
     def add_cloud(self, frame_index: int, stamp_ns: int, topic: str, cloud: PointCloud) -> None:
         t0 = time.perf_counter()
         m = self.robot_matrix(cloud.frame_id, stamp_ns)
-        xyz = cloud.xyz.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
-        result = compute_frame_features(xyz, self.config.features, sensor_origin=tuple(m[:3, 3]))
+        if self._pool is not None:
+            fut = self._pool.submit(_frame_job, cloud.xyz, m, self.config.features)
+            self._pending.append((frame_index, stamp_ns, topic, fut))
+            while len(self._pending) > 2 * self.workers:
+                self._collect()
+        else:
+            self._emit(frame_index, stamp_ns, topic, _frame_job(cloud.xyz, m, self.config.features))
+        self.seconds += time.perf_counter() - t0
+
+    def _collect(self) -> None:
+        frame_index, stamp_ns, topic, fut = self._pending.popleft()
+        self._emit(frame_index, stamp_ns, topic, fut.result())
+
+    def _emit(self, frame_index: int, stamp_ns: int, topic: str, result: FrameFeatures) -> None:
         rows = self.rows
         for ob in result.obstacles:
             rows["stamp_ns"].append(stamp_ns)
@@ -154,9 +178,14 @@ class FeatureSink:
                 rows[name].append(getattr(ob, name))
         self.n_frames += 1
         self.n_obstacles += len(result.obstacles)
-        self.seconds += time.perf_counter() - t0
         if len(rows["stamp_ns"]) >= self.batch_rows:
             self.flush()
+
+    def close(self) -> None:
+        """Stop the worker processes (pending frames are dropped)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def flush(self) -> None:
         if self.rows and self.rows["stamp_ns"]:
@@ -164,12 +193,35 @@ class FeatureSink:
             self.rows.clear()
 
     def finish(self, provenance: dict[str, Any]) -> None:
-        """Flush, record provenance and commit the features unit."""
+        """Collect pending frames, flush, record provenance and commit the features unit."""
+        t0 = time.perf_counter()
+        while self._pending:
+            self._collect()
+        self.seconds += time.perf_counter() - t0
+        self.close()
         self.flush()
         writer = self._writer()
         writer.set_provenance(feature_config=dataclasses.asdict(self.config), n_frames=self.n_frames,
                               n_obstacles=self.n_obstacles, **provenance)
         writer.commit()
+
+
+def _init_worker() -> None:
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
+def _warm_up() -> None:
+    return None
+
+
+def _frame_job(xyz: npt.NDArray[np.float32], matrix: npt.NDArray[np.float64],
+               config: FeatureConfig) -> FrameFeatures:
+    """Features of one cloud given in its own frame and the matrix into the robot frame."""
+    pts = xyz.astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    return compute_frame_features(pts, config, sensor_origin=(float(matrix[0, 3]), float(matrix[1, 3]),
+                                                              float(matrix[2, 3])))
 
 
 @dataclass(frozen=True)
