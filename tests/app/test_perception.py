@@ -84,3 +84,16 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
     light = [v for _, v in by_mass[: len(by_mass) // 3]]
     heavy = [v for _, v in by_mass[-len(by_mass) // 3:]]
     assert min(heavy) > max(light)
+
+
+@pytest.mark.slow
+def test_two_feature_configurations_coexist_in_one_store(campaign: list[Path], tmp_path: Path) -> None:
+    from workbench.app.perception import load_perception_config
+
+    paper, study = load_perception_config(None), load_perception_config(None, "study-code")
+    ingest(campaign[:2], tmp_path / "s", IngestConfig(), perception=paper)
+    compute_features(tmp_path / "s", study)
+    rows = Store.open(tmp_path / "s").query(
+        "SELECT config_hash, count(DISTINCT run_id) AS runs FROM obstacles GROUP BY 1 ORDER BY 1").to_pylist()
+    assert sorted(r["config_hash"] for r in rows) == sorted([paper.key, study.key])
+    assert all(r["runs"] == 2 for r in rows)

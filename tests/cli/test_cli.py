@@ -128,3 +128,31 @@ def test_info_describes_topics_and_counts(bags: Path) -> None:
     assert topics["/camera/points"]["n_messages"] == 2
     assert topics["/ft_sensor/wrench"]["n_messages"] == 20
     assert obj["format"] == "ros1"
+
+
+def test_a_bad_feature_parameter_is_named_with_its_allowed_range(tmp_path: Path, bags: Path) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[features.cluster]\neps_m = -1.0\n")
+    res = run("ingest", str(bags), "--store", str(tmp_path / "s"), "--config", str(cfg))
+    assert res.returncode == 2
+    assert "eps_m" in res.stderr
+    assert "-1" in res.stderr
+    assert "(0, inf)" in res.stderr
+    assert res.stderr.count("\n") == 1
+    assert not (tmp_path / "s").exists() or not any((tmp_path / "s" / "runs").glob("*"))
+
+
+def test_features_command_computes_features_for_runs_ingested_without_them(
+        tmp_path: Path, bags: Path) -> None:
+    store = tmp_path / "store"
+    assert run("ingest", str(bags), "--store", str(store), "--no-features").returncode == 0
+    first = run("features", "--store", str(store))
+    assert first.returncode == 0, first.stderr
+    assert first.stdout.count("computed") == 2
+    again = run("features", "--store", str(store))
+    assert again.stdout.count("exists") == 2
+    other = run("features", "--store", str(store), "--profile", "study-code")
+    assert other.stdout.count("computed") == 2
+    bad = run("features", "--store", str(store), "--profile", "nope")
+    assert bad.returncode == 2
+    assert "study-code" in bad.stderr
