@@ -29,7 +29,7 @@ def test_the_readme_quick_start_runs_as_written(tmp_path: Path) -> None:
     for line in commands:
         args = shlex.split(line)
         assert args[0] == "workbench"
-        res = subprocess.run([sys.executable, "-m", "workbench", *args[1:]], cwd=tmp_path, capture_output=True,
-                             text=True, check=False, timeout=300)
+        res = subprocess.run([sys.executable, "-m", "workbench", *args[1:]], cwd=tmp_path,
+                             capture_output=True, text=True, check=False, timeout=300)
         assert res.returncode == 0, f"{line}\n{res.stdout}\n{res.stderr}"
     assert (tmp_path / "frames.csv").stat().st_size > 0
