@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -167,3 +168,43 @@ def test_synthetic_ros2_wrenches_decode_by_the_fast_path(
     assert len(msgs) == 2
     for msg in msgs:
         assert decode_wrench(msg, _NoGeneric(conns)) == wrench_from_ros(types.deserialize(msg))
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_batch_decoding_equals_one_by_one_for_mixed_frame_ids_and_stamps(encoding: str) -> None:
+    from rosbags.typesys import Stores, get_typestore
+
+    from workbench.decode import decode_wrench_batch
+    from workbench.decode.wire import parse_stamped_doubles
+
+    ts = get_typestore(Stores.ROS2_HUMBLE if encoding == "cdr" else Stores.ROS1_NOETIC)
+    t = ts.types
+    rng = np.random.default_rng(4)
+    payloads = []
+    for i in range(60):
+        frame = ["ft", "ft_sensor_link", "", "a"][i % 4] if i % 3 else "ft"
+        stamp = t["builtin_interfaces/msg/Time"](sec=int(rng.integers(0, 2**31 - 1)),
+                                                 nanosec=int(rng.integers(0, 10**9)))
+        hdr = (t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame) if encoding == "cdr"
+               else t["std_msgs/msg/Header"](seq=i, stamp=stamp, frame_id=frame))
+        v = rng.normal(0, 10, 6)
+        v3 = t["geometry_msgs/msg/Vector3"]
+        msg = t["geometry_msgs/msg/WrenchStamped"](header=hdr, wrench=t["geometry_msgs/msg/Wrench"](
+            force=v3(x=v[0], y=v[1], z=v[2]), torque=v3(x=v[3], y=v[4], z=v[5])))
+        ser = ts.serialize_cdr if encoding == "cdr" else ts.serialize_ros1
+        payloads.append(bytes(ser(msg, "geometry_msgs/msg/WrenchStamped")))
+    batch = decode_wrench_batch(payloads, encoding)
+    assert batch is not None
+    for i, p in enumerate(payloads):
+        stamp, frame, values = parse_stamped_doubles(p, encoding, 6)  # type: ignore[misc]
+        assert batch.header_stamp_ns[i] == stamp
+        assert batch.frame_id[i] == frame
+        assert tuple(batch.values[i]) == values
+
+
+def test_batch_decoding_declines_payloads_that_do_not_fit() -> None:
+    from workbench.decode import decode_wrench_batch
+
+    assert decode_wrench_batch([b"\x00\x01" + b"\x00" * 30], "cdr") is None
+    assert decode_wrench_batch([b"\x00" * 10], "ros1") is None
+    assert decode_wrench_batch([b"\x00" * 80], "json") is None

@@ -24,12 +24,14 @@ from workbench.app.perception import FeatureSink, PerceptionConfig, compute_feat
 from workbench.app.provenance import input_files, package_versions
 from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_to_dict
 from workbench.decode import (
+    WRENCH_STAMPED,
     MessageTypes,
     PointCloud,
     decode_pointcloud2,
     decode_pose,
     decode_tf,
     decode_wrench,
+    decode_wrench_batch,
     resolve_stamp,
 )
 from workbench.features import voxel_downsample
@@ -148,8 +150,12 @@ class _LazyRun:
 class _RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
-    def __init__(self, run: _LazyRun, config: IngestConfig, features: FeatureSink | None) -> None:
+    def __init__(self, run: _LazyRun, config: IngestConfig, features: FeatureSink | None,
+                 types: MessageTypes) -> None:
         self.run = run
+        self.types = types
+        self.wrench_raw: list[tuple[Connection, int, bytes]] = []
+        self.topic_sources: dict[str, set[str]] = defaultdict(set)
         self.config = config
         self.features = features
         self.frame_rows: dict[str, list[Any]] = defaultdict(list)
@@ -212,7 +218,8 @@ class _RunSink:
         return source
 
     def add_wrench(self, msg: RawMessage, topic: str, header_ns: int, frame_id: str,
-                   force: tuple[float, float, float], torque: tuple[float, float, float]) -> str:
+                   force: tuple[float, float, float], torque: tuple[float, float, float],
+                   count: bool = True) -> str:
         stamp_ns, source = self.stamp(topic, header_ns, msg.log_time_ns)
         rows = self.wrench_rows
         rows["stamp_ns"].append(stamp_ns)
@@ -221,10 +228,46 @@ class _RunSink:
         rows["frame_id"].append(frame_id)
         for name, value in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*force, *torque), strict=True):
             rows[name].append(value)
-        self.n_wrench += 1
+        if count:
+            self.n_wrench += 1
         if len(rows["stamp_ns"]) >= self.config.batch_rows:
-            self.flush_wrench()
+            self._flush("wrench", self.wrench_rows)
         return source
+
+    def add_wrench_raw(self, msg: RawMessage) -> None:
+        """Buffer a standard-layout WrenchStamped payload; decoded in bulk at the next flush."""
+        self.wrench_raw.append((msg.connection, msg.log_time_ns, bytes(msg.data)))
+        self.n_wrench += 1
+        if len(self.wrench_raw) >= self.config.batch_rows:
+            self.flush_wrench()
+
+    def _decode_raw_wrenches(self, types: MessageTypes) -> None:
+        groups: dict[int, list[tuple[Connection, int, bytes]]] = defaultdict(list)
+        for item in self.wrench_raw:
+            groups[item[0].id].append(item)
+        self.wrench_raw.clear()
+        for items in groups.values():
+            con = items[0][0]
+            batch = decode_wrench_batch([p for _, _, p in items], con.encoding)
+            if batch is None:  # unusual bytes: one by one, with the generic fallback
+                for c, log_ns, payload in items:
+                    w = decode_wrench(RawMessage(c, log_ns, payload), types)
+                    source = self.add_wrench(RawMessage(c, log_ns, payload), c.topic, w.header_stamp_ns,
+                                             w.frame_id, w.force_n, w.torque_nm, count=False)
+                    self.topic_sources[c.topic].add(source)
+                continue
+            logs = np.fromiter((t for _, t, _ in items), np.int64, len(items))
+            header_ns = batch.header_stamp_ns
+            choice = self.config.time_sources.get(con.topic, self.config.time_source)
+            use_log = np.zeros(len(items), bool) if choice == "header" else (
+                np.ones(len(items), bool) if choice == "log" else header_ns <= 0)
+            self.topic_sources[con.topic].update(
+                {"log"} if use_log.all() else ({"header"} if not use_log.any() else {"header", "log"}))
+            v = batch.values
+            self.run.writer().append("wrench", {
+                "stamp_ns": np.where(use_log, logs, header_ns), "log_time_ns": logs, "topic": con.topic,
+                "frame_id": batch.frame_id, "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2], "tx": v[:, 3],
+                "ty": v[:, 4], "tz": v[:, 5]})
 
     def _flush(self, table: str, rows: dict[str, list[Any]]) -> None:
         if not rows or not next(iter(rows.values())):
@@ -236,6 +279,8 @@ class _RunSink:
         self._flush("frames", self.frame_rows)
 
     def flush_wrench(self) -> None:
+        if self.wrench_raw:
+            self._decode_raw_wrenches(self.types)
         self._flush("wrench", self.wrench_rows)
 
     def flush_clouds(self) -> None:
@@ -244,7 +289,8 @@ class _RunSink:
         sizes = [p[3].shape[0] for p in self.cloud_parts]
         xyz = np.concatenate([p[3] for p in self.cloud_parts])
         self.run.writer().append("clouds", {
-            "topic": np.repeat(np.array([p[0] for p in self.cloud_parts], dtype=object), sizes),
+            "topic": (self.cloud_parts[0][0] if len({p[0] for p in self.cloud_parts}) == 1
+                      else np.repeat(np.array([p[0] for p in self.cloud_parts], dtype=object), sizes)),
             "frame_index": np.repeat(np.array([p[1] for p in self.cloud_parts], dtype=np.int32), sizes),
             "stamp_ns": np.repeat(np.array([p[2] for p in self.cloud_parts], dtype=np.int64), sizes),
             "x": xyz[:, 0], "y": xyz[:, 1], "z": xyz[:, 2],
@@ -344,7 +390,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
                progress: Callable[[int], None] | None, t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
     decode_failures: Counter[str] = Counter()
-    sink = _RunSink(run, config, features)
+    sink = _RunSink(run, config, features, types)
     n_read = 0
     first_ns: int | None = None
     last_ns: int | None = None
@@ -370,6 +416,8 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         if progress is not None and n_read % 2048 == 0:
             progress(n_read)
     sink.flush_all()
+    for topic, sources in sink.topic_sources.items():
+        stats[topic].sources.update(sources)
     for text, count in decode_failures.items():
         health.warn(f"{count} message(s) not decoded on {text}")
 
@@ -440,6 +488,9 @@ def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessag
     if kind == "cloud":
         return sink.add_cloud(msg, decode_pointcloud2(msg, types, extra_fields=False))
     if kind == "wrench":
+        if types.has_layout(msg.connection, WRENCH_STAMPED):
+            sink.add_wrench_raw(msg)
+            return ""
         w = decode_wrench(msg, types)
         return sink.add_wrench(msg, topic, w.header_stamp_ns, w.frame_id, w.force_n, w.torque_nm)
     if kind in ("tf", "tf_static"):

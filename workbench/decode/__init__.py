@@ -24,13 +24,20 @@ from workbench.decode.tf import (
     slerp,
     transform_to_matrix,
 )
-from workbench.decode.wrench import decode_wrench, wrench_from_ros
+from workbench.decode.wrench import (
+    WRENCH_STAMPED,
+    WrenchBatch,
+    decode_wrench,
+    decode_wrench_batch,
+    wrench_from_ros,
+)
 
 __all__ = [
     "DECODED_TYPES",
     "DECODERS",
     "DEFAULT_STORES",
     "POINTFIELD_DTYPES",
+    "WRENCH_STAMPED",
     "Decoded",
     "Decoder",
     "MessageTypes",
@@ -41,10 +48,12 @@ __all__ = [
     "Transform",
     "TransformBuffer",
     "Wrench",
+    "WrenchBatch",
     "decode_pointcloud2",
     "decode_pose",
     "decode_tf",
     "decode_wrench",
+    "decode_wrench_batch",
     "decoder_for",
     "invert_transform",
     "normalize_msgtype",
