@@ -4,8 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# libusb-1.0-0: Open3D needs it at import. Browser and PDF tools join when their tests do.
-SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1)
+# libusb-1.0-0: Open3D needs it at import; chromium: the browser tests (driven by Playwright with
+# executable_path=/usr/bin/chromium: Playwright's own browser download does not work offline);
+# poppler-utils: pdftoppm for the report tests.
+SYSTEM_PACKAGES=(libusb-1.0-0 libgomp1 chromium poppler-utils)
 missing=()
 for pkg in "${SYSTEM_PACKAGES[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || missing+=("$pkg")

@@ -11,11 +11,11 @@ from workbench.app.ingest import IngestResult, ingest
 from workbench.app.perception import PerceptionConfig
 from workbench.store import Store
 
+REALBAGS = Path(__file__).resolve().parents[2].parent / "shared" / "realbags"
+
 
 @pytest.fixture(scope="module")
 def ingested(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, IngestResult], Path]:
-    from conftest import REALBAGS
-
     if not REALBAGS.is_dir():
         pytest.skip(f"{REALBAGS} not present: the real-bag tests need ../shared/realbags")
     store = tmp_path_factory.mktemp("realstore")

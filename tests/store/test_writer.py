@@ -320,10 +320,16 @@ def test_readers_see_the_old_or_the_new_run_while_it_is_force_replaced(tmp_path,
     assert staging_entries(store) == []
 
 
-def test_every_table_of_a_scope_gets_a_file_on_commit(store):
+def test_a_features_unit_holds_only_the_tables_its_producer_wrote(store):
     with store.begin_run("run-a", scope_key="cfg1") as writer:
         writer.commit()
     unit = store.root / "features" / "cfg1" / "run-a"
+    assert sorted(p.name for p in unit.iterdir()) == ["manifest.json"]
+    assert store.has_run("run-a", "cfg1")
+    with store.begin_run("run-b", scope_key="cfg1") as writer:
+        writer.append("obstacles", {name: [] for name in TABLES["obstacles"].column_names})
+        writer.commit()
+    unit = store.root / "features" / "cfg1" / "run-b"
     assert sorted(p.name for p in unit.iterdir()) == ["manifest.json", "obstacles.parquet"]
     assert pq.read_schema(unit / "obstacles.parquet").equals(TABLES["obstacles"].schema)
 

@@ -7,6 +7,7 @@ commits atomically; damaged inputs are read as far as possible and flagged.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -22,6 +23,7 @@ from workbench import __version__
 from workbench.app.config import IngestConfig
 from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
 from workbench.app.provenance import input_files, package_versions
+from workbench.app.push import compute_push_events
 from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_to_dict
 from workbench.decode import (
     WRENCH_STAMPED,
@@ -34,7 +36,7 @@ from workbench.decode import (
     decode_wrench_batch,
     resolve_stamp,
 )
-from workbench.features import voxel_downsample
+from workbench.features import PushConfig, voxel_downsample
 from workbench.io import Connection, Health, RawMessage, find_bags, open_bag
 from workbench.store import InputKey, RunWriter, Store
 
@@ -72,6 +74,7 @@ class IngestResult:
     seconds: float = 0.0
     n_obstacles: int | None = None
     features_s: float = 0.0
+    n_pushes: int | None = None
 
 
 def select_connections(connections: Sequence[Connection], config: IngestConfig) -> dict[int, Kind]:
@@ -307,13 +310,14 @@ class _RunSink:
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
-               perception: PerceptionConfig | None = None, frame_workers: int = 0,
-               progress: Callable[[int], None] | None = None) -> IngestResult:
+               perception: PerceptionConfig | None = None, push: PushConfig | None = None,
+               frame_workers: int = 0, progress: Callable[[int], None] | None = None) -> IngestResult:
     """Ingest one bag input into the store at ``store_root``; never raises for bad input.
 
     Returns ``failed`` (nothing stored) when the input cannot be opened, ``damaged`` when only part
     of it could be read (what was read is stored, with the health record), ``exists`` when this
-    exact content is already in the store (``force`` re-ingests it). With ``perception`` the
+    exact content is already in the store (``force`` re-ingests it). With ``push`` the push events
+    of the force stream are detected after the run is committed. With ``perception`` the
     features of every frame are computed in the same pass and committed after the run; a run stored
     without features for that config (an earlier ``--no-features`` ingest, or a crash between the two
     commits) gets them from :func:`workbench.app.perception.compute_features`.
@@ -343,7 +347,11 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
             result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
                                     features, box if features is not None else [], progress, t0)
             store.remember_input(key, run_id.result())
-            return result
+        if push is not None and result.status in ("ingested", "damaged") and result.n_wrench:
+            [pushes] = compute_push_events(store_root, push, [run_id.result()], force=True)
+            result = dataclasses.replace(result, n_pushes=pushes.n_events,
+                                         warnings=result.warnings + pushes.warnings)
+        return result
     except BagError as err:
         return IngestResult(path, "failed", None, str(err), seconds=time.perf_counter() - t0)
     except OSError as err:
@@ -561,13 +569,14 @@ def check_topics(paths: Iterable[Path], topics: Sequence[str]) -> None:
 
 
 def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, force: bool = False,
-           jobs: int = 1, perception: PerceptionConfig | None = None,
+           jobs: int = 1, perception: PerceptionConfig | None = None, push: PushConfig | None = None,
            on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
     """Ingest every bag found under ``paths`` (files and folders, searched recursively).
 
     Inputs are processed in ``jobs`` worker processes; results come back in input order and are
     also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
-    frame with that config (``None``: decoded data only; ``workbench features`` can add them later).
+    frame with that config (``None``: decoded data only; ``workbench features`` can add them later);
+    ``push`` detects the push events of each run's force stream (``workbench push-events`` later).
     """
     bags = find_bags(list(paths))
     check_topics(bags, config.topics)
@@ -575,15 +584,15 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     results: list[IngestResult] = []
     if jobs <= 1 or len(bags) <= 1:
         for bag in bags:
-            res = ingest_one(bag, store_root, config, force=force, perception=perception,
+            res = ingest_one(bag, store_root, config, force=force, perception=perception, push=push,
                              frame_workers=jobs if jobs > 1 else 0)
             results.append(res)
             if on_result is not None:
                 on_result(res)
         return results
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(ingest_one, bag, store_root, config, force=force, perception=perception)
-                   for bag in bags]
+        futures = [pool.submit(ingest_one, bag, store_root, config, force=force, perception=perception,
+                               push=push) for bag in bags]
         for fut in futures:
             res = fut.result()
             results.append(res)

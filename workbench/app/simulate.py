@@ -7,16 +7,22 @@ fit, report) join it as their issues land.
 
 from __future__ import annotations
 
+import csv
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import IngestResult, ingest
+from workbench.app.label import import_labels
+from workbench.app.model import ModelSetup, fit_model
 from workbench.app.perception import PerceptionConfig
 from workbench.core import load_config
-from workbench.sim import BagFormatName, SimConfig, simulate_campaign
+from workbench.features import PushConfig
+from workbench.sim import BagFormatName, SimConfig, simulate_campaign, truth_path
 from workbench.store import Store
 
 __all__ = ["DemoResult", "load_sim_config", "run_demo", "simulate"]
@@ -43,12 +49,39 @@ class DemoResult:
     ingest_results: list[IngestResult]
     stage_s: dict[str, float] = field(default_factory=dict)
     summary: list[dict[str, object]] = field(default_factory=list)
+    model: Path | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    n_labelled: int = 0
+
+
+def write_truth_labels(results: list[IngestResult], out: Path) -> int:
+    """A label CSV (run_id, terrain, rock, outcome) from the truth sidecars of simulated runs.
+
+    Imported with ``workbench label import``, the same path a person's labels take. Runs without
+    a sidecar are left out; returns the number of rows written."""
+    rows = []
+    for res in results:
+        if res.run_id is None:
+            continue
+        sidecar = truth_path(res.path.parent, res.path.name.split(".")[0])
+        if not sidecar.is_file():
+            continue
+        truth = json.loads(sidecar.read_text())
+        rows.append((res.run_id, truth["terrain"], truth["rock"], "moved" if truth["moved"] else "not_moved"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["run_id", "terrain", "rock", "outcome"])
+        writer.writerows(rows)
+    return len(rows)
 
 
 def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
              on_stage: Callable[[str], None] | None = None,
              on_done: Callable[[int, Path], None] | None = None) -> DemoResult:
-    """Simulate ``n_runs`` experiments to ``out_dir/bags``, ingest them into ``out_dir/store``."""
+    """Simulate ``n_runs`` experiments to ``out_dir/bags``, ingest them into ``out_dir/store``
+    (perception features and push events included), import the simulator's ground truth as labels,
+    fit the model to ``out_dir/model.pkl``."""
     say = on_stage or (lambda _s: None)
     stage_s: dict[str, float] = {}
     bags_dir, store_dir = out_dir / "bags", out_dir / "store"
@@ -58,8 +91,20 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
     stage_s["simulate"] = time.perf_counter() - t
     t = time.perf_counter()
     say(f"ingesting {len(bags)} bags into {store_dir}")
-    results = ingest(bags, store_dir, IngestConfig(), jobs=jobs, perception=PerceptionConfig())
+    results = ingest(bags, store_dir, IngestConfig(), jobs=jobs, perception=PerceptionConfig(),
+                     push=PushConfig())
     stage_s["ingest"] = time.perf_counter() - t
+    t = time.perf_counter()
+    labels_csv = out_dir / "truth_labels.csv"
+    say(f"importing the simulator's ground truth as run labels ({labels_csv})")
+    n_labelled = write_truth_labels(results, labels_csv)
+    import_labels(store_dir, labels_csv, author="workbench-sim")
+    stage_s["label"] = time.perf_counter() - t
+    t = time.perf_counter()
+    model_path = out_dir / "model.pkl"
+    say(f"fitting the pushability model into {model_path}")
+    fit = fit_model(store_dir, ModelSetup(), model_path)
+    stage_s["fit"] = time.perf_counter() - t
     store = Store.open(store_dir, readonly=True)
     summary = store.query(
         "WITH peak AS (SELECT run_id, max(sqrt(fx*fx + fy*fy + fz*fz)) AS f FROM wrench GROUP BY run_id), "
@@ -70,4 +115,5 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
         "round(target.v * 1000, 2) AS volume_l, round(degrees(target.th), 1) AS theta_deg "
         "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
         "ORDER BY run").to_pylist()
-    return DemoResult(out_dir, bags, store_dir, results, stage_s, summary)
+    return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path,
+                      fit.evaluation.as_dict(), n_labelled)

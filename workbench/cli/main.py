@@ -70,6 +70,8 @@ def _status_line(res: IngestResult) -> str:
     counts = f"frames={res.n_frames} wrench={res.n_wrench}"
     if res.n_obstacles is not None:
         counts += f" obstacles={res.n_obstacles}"
+    if res.n_pushes is not None:
+        counts += f" pushes={res.n_pushes}"
     read = f"read={res.n_read}" + (f"/{res.n_announced}" if res.n_announced is not None else "")
     head = f"{label:8} {res.path}  run={res.run_id}"
     if res.status == "exists":
@@ -106,12 +108,14 @@ def ingest(
     if topics:
         overrides["topics"] = [t for item in topics for t in item.split(",") if t]
     cfg = load_ingest_config(config, overrides)
-    perception = None
+    perception = push = None
     if not no_features:
         from workbench.app.perception import load_perception_config
+        from workbench.app.push import load_push_config
 
         perception = load_perception_config(config, profile)
-    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, perception=perception,
+        push = load_push_config(config)
+    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, perception=perception, push=push,
                          on_result=lambda r: typer.echo(_status_line(r)))
     if not results:
         raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
@@ -241,7 +245,7 @@ def query(
     store: StoreOpt = DEFAULT_STORE,
     fmt: Annotated[OutFormat, typer.Option("--format", help="table, csv or json.")] = OutFormat.table,
 ) -> int:
-    """Run SQL over the store's tables (runs, topics, frames, wrench, clouds, tf, poses, obstacles)."""
+    """Run SQL over the store's tables (runs, topics, frames, wrench, obstacles, push_events, labels, ...)."""
     from workbench.app.catalog import run_query
 
     typer.echo(format_table(run_query(store, sql), fmt.value))
@@ -311,10 +315,31 @@ def demo(
 
     typer.echo("\nRuns in the store:")
     typer.echo(format_table(pa.Table.from_pylist(res.summary), "table"))
+    m = res.metrics
+    typer.echo(f"\nModel ({m.get('split')} split, {m.get('n_train')} train / {m.get('n_test')} test frames): "
+               + ", ".join(f"{k} {m[k]:.3g}" for k in ("r2", "mae", "rmse", "coverage_68", "coverage_95",
+                                                       "accuracy", "f1") if isinstance(m.get(k), float)))
+    coefs = m.get("coefficients", {})
+    if coefs:
+        typer.echo("Standardised coefficients (N per std of the feature): " + ", ".join(
+            f"{name} {c['coef']:+.2f}±{c['std']:.2f}" for name, c in coefs.items() if isinstance(c, dict)
+            and isinstance(c.get("coef"), float)))
+    typer.echo(f"Model file: {res.model}")
     typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
     typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
     bad = [r for r in res.ingest_results if r.status in ("failed", "damaged") or r.warnings]
     return EXIT_FAILURE if bad else EXIT_OK
+
+
+def _register_commands() -> None:
+    from workbench.cli import cmd_label, cmd_model, cmd_replay
+
+    cmd_model.register(app)
+    cmd_replay.register(app)
+    app.add_typer(cmd_label.label_app, name="label")
+
+
+_register_commands()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -30,6 +30,14 @@ from workbench.features.frame import (
 from workbench.features.ground import GroundSegmentation, ground_normal, segment_ground
 from workbench.features.normals import estimate_normals, smallest_eigenvectors
 from workbench.features.pointcloud import VoxelGrid, as_points, crop_points, rigid_transform, voxel_downsample
+from workbench.features.push import (
+    PushConfig,
+    PushDetection,
+    PushEvent,
+    PushOutcome,
+    detect_pushes,
+    moving_average,
+)
 from workbench.features.robot import RobotProfile
 from workbench.features.surface import (
     SurfaceAngles,
@@ -55,6 +63,10 @@ __all__ = [
     "GroundSegmentation",
     "NormalsConfig",
     "ObstacleFeatures",
+    "PushConfig",
+    "PushDetection",
+    "PushEvent",
+    "PushOutcome",
     "RobotProfile",
     "SurfaceAngles",
     "SurfaceConfig",
@@ -66,10 +78,12 @@ __all__ = [
     "cluster_obstacles",
     "compute_frame_features",
     "crop_points",
+    "detect_pushes",
     "estimate_normals",
     "fit_ellipsoid",
     "ground_normal",
     "mean_normal",
+    "moving_average",
     "plane_normal",
     "refine_by_height",
     "rigid_transform",

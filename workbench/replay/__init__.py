@@ -1,3 +1,98 @@
-"""replay: logged pushes replayed against a MuJoCo twin built from the log."""
+"""replay: replay a logged push against a MuJoCo twin built from the log, compare, calibrate.
 
-__all__: list[str] = []
+Library API (``workbench replay`` wraps it through :mod:`workbench.app.replay`):
+
+- :class:`ReplayParams` (:func:`load_params`, :func:`write_params`, :func:`params_hash`): the twin's
+  parameters the log does not show, with documented nominal values;
+- :func:`twin_from_truth` / :func:`twin_from_cloud` -> :class:`TwinSpec`: the twin's scene;
+- :func:`command_from_poses` / :func:`predetermined_command` -> :class:`PushCommand`: the push,
+  never re-planned from the twin;
+- :func:`compare_forces` -> :class:`ForceComparison`: tare, onset, lag, RMSE, peak, plateau;
+- :func:`replay_case` ``(ReplayCase, ReplayParams) -> ReplayOutcome``: one replay, never raising
+  for a run it cannot replay;
+- :func:`calibrate` -> :class:`CalibrationResult`: bounded fit of chosen parameters.
+"""
+
+from workbench.replay.calibrate import CalibrationResult, CalibrationStep, Evaluator, calibrate, mean_error
+from workbench.replay.command import (
+    CommandSource,
+    PushCommand,
+    arm_config,
+    command_from_poses,
+    predetermined_command,
+)
+from workbench.replay.compare import (
+    ForceComparison,
+    compare_forces,
+    moving_average,
+    plateau_force,
+    tare_onset,
+)
+from workbench.replay.params import (
+    CALIBRATABLE,
+    NOMINAL_ROCK_MASSES,
+    NOMINAL_SIZE_CLASSES,
+    ReplayParams,
+    SizeClass,
+    load_params,
+    params_hash,
+    write_params,
+)
+from workbench.replay.scene import (
+    MassSource,
+    TwinSource,
+    TwinSpec,
+    fit_local_plane,
+    rock_mass,
+    twin_from_cloud,
+    twin_from_truth,
+)
+from workbench.replay.session import (
+    CloudView,
+    PushLog,
+    ReplayCase,
+    ReplayOutcome,
+    ReplayStatus,
+    build_twin,
+    replay_case,
+)
+
+__all__ = [
+    "CALIBRATABLE",
+    "NOMINAL_ROCK_MASSES",
+    "NOMINAL_SIZE_CLASSES",
+    "CalibrationResult",
+    "CalibrationStep",
+    "CloudView",
+    "CommandSource",
+    "Evaluator",
+    "ForceComparison",
+    "MassSource",
+    "PushCommand",
+    "PushLog",
+    "ReplayCase",
+    "ReplayOutcome",
+    "ReplayParams",
+    "ReplayStatus",
+    "SizeClass",
+    "TwinSource",
+    "TwinSpec",
+    "arm_config",
+    "build_twin",
+    "calibrate",
+    "command_from_poses",
+    "compare_forces",
+    "fit_local_plane",
+    "load_params",
+    "mean_error",
+    "moving_average",
+    "params_hash",
+    "plateau_force",
+    "predetermined_command",
+    "replay_case",
+    "rock_mass",
+    "tare_onset",
+    "twin_from_cloud",
+    "twin_from_truth",
+    "write_params",
+]

@@ -72,7 +72,8 @@ def _hull(points: FloatArray, what: str) -> tuple[FloatArray, IntArray, float]:
     volume = float(tet_vol.sum())
     if volume <= 0:
         raise SimError(f"{what}: the hull of {len(points)} points has no volume")
-    centroid = inner + (tet_vol[:, None] * (a + b + c + inner) / 4.0).sum(axis=0) / volume
+    # each tetrahedron (inner, a, b, c) weighs in with its volume at its own centroid
+    centroid = (tet_vol[:, None] * (a + b + c + inner) / 4.0).sum(axis=0) / volume
     return np.ascontiguousarray(verts - centroid), faces.astype(np.int32), volume
 
 

@@ -10,10 +10,29 @@ it works on plain numpy arrays and Arrow tables and knows nothing of bags, decod
             writer.set_provenance(config=config_dict)
             writer.commit()
     store.query("SELECT count(*) FROM wrench")
+
+Labels are append-only events in the store's SQLite database (:class:`LabelLog`, ``store.labels``);
+the current labels are the ``labels`` view of every DuckDB connection::
+
+    store.labels.write([LabelChange(run_id, "terrain", "flat")], author="ana", source="cli set")
+    store.query("SELECT run_id, terrain, valid FROM labels")
 """
 
 from workbench.store.batch import ColumnData, TableData
 from workbench.store.inputs import InputKey
+from workbench.store.labels import (
+    LABEL_FIELDS,
+    LABELS_SCHEMA_VERSION,
+    Label,
+    LabelChange,
+    LabelEvent,
+    LabelField,
+    LabelLog,
+    LabelValue,
+    WriteResult,
+    label_view_schema,
+    labels_document,
+)
 from workbench.store.schemas import (
     STORE_SCHEMA_VERSION,
     TABLES,
@@ -27,17 +46,28 @@ from workbench.store.store import ExportFormat, Store
 from workbench.store.writer import RunWriter
 
 __all__ = [
+    "LABELS_SCHEMA_VERSION",
+    "LABEL_FIELDS",
     "STORE_SCHEMA_VERSION",
     "TABLES",
     "Column",
     "ColumnData",
     "ExportFormat",
     "InputKey",
+    "Label",
+    "LabelChange",
+    "LabelEvent",
+    "LabelField",
+    "LabelLog",
+    "LabelValue",
     "RunWriter",
     "Scope",
     "Store",
     "TableData",
     "TableSchema",
+    "WriteResult",
+    "label_view_schema",
+    "labels_document",
     "tables_in_scope",
     "write_schema_files",
 ]

@@ -10,6 +10,7 @@
     <root>/staging/<stem>[.old|.deleted]       in-progress writes; units being replaced or deleted
     <root>/locks/<stem>.lock                   flock held while <stem> is written, replaced or deleted
     <root>/inputs.sqlite                       (realpath, size, mtime_ns) -> run_id cache
+    <root>/labels.sqlite                       append-only label events (see workbench.store.labels)
 
 ``<stem>`` names one writable unit: ``<run_id>`` for a run, ``<run_id>@<config_hash>`` for the
 features of a run under one config. The staging directory of a unit is named after its stem, so a
@@ -32,6 +33,7 @@ __all__ = [
     "features_dir",
     "features_run_dir",
     "inputs_db",
+    "labels_db",
     "lock_path",
     "locks_dir",
     "manifest_path",
@@ -67,6 +69,9 @@ LAYOUT: Final[dict[str, tuple[str, str]]] = {
     "lock": ("locks/{stem}.lock", "fcntl.flock lock held while a unit is written, replaced or deleted"),
     "inputs": ("inputs.sqlite", "cache (realpath, size_bytes, mtime_ns) -> run_id so re-ingest can skip "
                                 "hashing; safe with concurrent writers"),
+    "labels": ("labels.sqlite", "append-only label events (SQLite in WAL mode, one transaction per write, "
+                                "safe with concurrent writers); the current label of a run is its latest "
+                                "event per field"),
 }
 """Template and meaning of each path, relative to the store root (written into ``store.v1.json``)."""
 
@@ -109,6 +114,10 @@ def locks_dir(root: Path) -> Path:
 
 def inputs_db(root: Path) -> Path:
     return root / "inputs.sqlite"
+
+
+def labels_db(root: Path) -> Path:
+    return root / "labels.sqlite"
 
 
 def run_dir(root: Path, run_id: str) -> Path:

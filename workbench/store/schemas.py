@@ -275,8 +275,107 @@ _OBSTACLES = TableSchema(
     ),
 )
 
+_PUSH_EVENTS = TableSchema(
+    "push_events", 1, "one row per push found in a run's force stream by the push-event detector",
+    "features",
+    (
+        _run_id(),
+        _topic("the wrench stream"),
+        Column("event", _I32, "0-based index of the push within its run and topic, in time order"),
+        Column("onset_ns", _I64, "contact onset: where the tared force left the noise band before the "
+                                 "trigger (the wrench stamp clock)", "ns"),
+        Column("trigger_ns", _I64, "first sample above the contact threshold", "ns"),
+        Column("peak_ns", _I64, "time of the peak force", "ns"),
+        Column("end_ns", _I64, "where the force fell back into the noise band (or the last sample)", "ns"),
+        Column("f_max_n", _F64, "peak tared force magnitude over the push, after the optional low-pass "
+                                "filter (the run's label)", "N"),
+        Column("f_max_raw_n", _F64, "peak tared force magnitude of the unfiltered samples", "N"),
+        Column("plateau_n", _F64, "median force over the sliding part (peak to release)", "N"),
+        Column("plateau_s", _F64, "length of the sliding part", "s"),
+        Column("duration_s", _F64, "end_ns - onset_ns", "s"),
+        Column("outcome_guess", _STR, "outcome read from the signal's shape: 'moved', 'not_moved' or "
+                                      "'unknown' (a person's label overrides it)"),
+        Column("baseline_n", _F64, "magnitude of the tare (sensor bias plus tool weight) removed", "N"),
+        Column("noise_n", _F64, "RMS of the tared filtered force magnitude over the tare window", "N"),
+        Column("threshold_n", _F64, "contact threshold used: max(min_force_n, k_sigma * noise_n)", "N"),
+        Column("n_samples", _I64, "force samples from onset to end"),
+        Column("ended_in_contact", _BOOL, "the recording stopped while the force was above the threshold"),
+        Column("saturated", _BOOL, "the sensor saturated during the push (f_max_n is a lower bound)"),
+        Column("config_hash", _STR, "hash of the push-detector config the row was computed with"),
+    ),
+)
+
+_PREDICTIONS = TableSchema(
+    "predictions", 1, "one row per frame and target obstacle scored by a pushability model", "features",
+    (
+        _run_id(),
+        _stamp("the frame"),
+        Column("frame_index", _I32, "frame_index of the frame in the frames table"),
+        _topic("the cloud"),
+        Column("obstacle", _I32, "index of the target obstacle within its frame (obstacles table)"),
+        Column("f_pred_n", _F64, "predicted peak push force (mean of the predictive distribution)", "N"),
+        Column("f_std_n", _F64, "standard deviation of the predictive distribution", "N"),
+        Column("p_pushable", _F64, "P(f_max <= delta_n) under the predictive normal distribution"),
+        Column("delta_n", _F64, "force limit delta the decision uses", "N"),
+        Column("vpp_class", _STR, "VPP class of the obstacle: 'S', 'P' or 'O'"),
+        Column("decision", _STR, "'pushable', 'not_pushable', 'override' or 'unknown'"),
+        Column("decision_source", _STR, "'model' (class P), 'vpp_static' (class S: not pushable without "
+                                        "interaction), 'vpp_override' (class O) or 'missing_features' "
+                                        "(class P with a NaN feature: decision unknown)"),
+        Column("model_id", _STR, "id of the model file that made the prediction (its content hash)"),
+    ),
+)
+
+_REPLAYS = TableSchema(
+    "replays", 1, "one row per replay of a run's logged push against a MuJoCo twin (workbench replay)",
+    "features",
+    (
+        _run_id(),
+        Column("params_hash", _STR, "hash of the replay parameter file the twin was built with"),
+        Column("twin_source", _STR, "what the twin was built from: 'truth' (a simulated run's ground truth "
+                                    "sidecar) or 'cloud' (the run's perceived point cloud)"),
+        Column("status", _STR, "'ok', 'no_wrench', 'no_target', 'unsettled' (the twin's rock did not come to "
+                               "rest) or 'failed'"),
+        Column("message", _STR, "why the run was not compared ('' when ok)"),
+        Column("rmse_n", _F64, "RMSE of the tared push-axis force, twin vs log (NaN unless ok)", "N"),
+        Column("rmse_50ms_n", _F64, "RMSE after a 50 ms moving average of both signals", "N"),
+        Column("nrmse", _F64, "rmse_n over the logged peak force (unitless)"),
+        Column("nrmse_50ms", _F64, "rmse_50ms_n over the logged peak force (unitless)"),
+        Column("peak_error_n", _F64, "twin peak minus logged peak (50 ms average)", "N"),
+        Column("plateau_error_n", _F64, "twin plateau minus logged plateau (sliding part, 50 ms average)",
+               "N"),
+        Column("lag_s", _F64, "shift applied to the twin's trace to match the log (log minus twin clock)",
+               "s"),
+        Column("moved_log", _BOOL, "whether the rock moved in the log (label or ground truth); null when "
+                                   "unknown", nullable=True),
+        Column("moved_sim", _BOOL, "whether the twin's rock moved; null when the push was not simulated",
+               nullable=True),
+        Column("mass_kg", _F64, "the twin rock's mass (NaN when no twin was built)", "kg"),
+        Column("mu", _F64, "the twin's static rock-ground friction coefficient"),
+        Column("slope_rad", _F64, "inclination of the twin's ground under the rock", "rad"),
+        Column("seconds", _F64, "wall time of the replay", "s"),
+    ),
+)
+
+_REPLAY_TRACES = TableSchema(
+    "replay_traces", 1, "the logged and the twin's tared force at each compared F/T sample of a replay",
+    "features",
+    (
+        _run_id(),
+        Column("params_hash", _STR, "hash of the replay parameter file (see replays)"),
+        _stamp("the logged F/T sample"),
+        Column("f_log_n", _F64, "logged push-axis force, tared", "N"),
+        Column("f_sim_n", _F64, "the twin's push-axis force at the same time (after the lag shift), tared",
+               "N"),
+        Column("fn_log_n", _F64, "logged normal force component, tared", "N"),
+        Column("fn_sim_n", _F64, "the twin's normal force component, tared", "N"),
+    ),
+    compression="snappy",
+)
+
 TABLES: Final[Mapping[str, TableSchema]] = {
-    t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES)
+    t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES, _PUSH_EVENTS,
+                        _PREDICTIONS, _REPLAYS, _REPLAY_TRACES)
 }
 """Every table of the store by name, in the order they are documented."""
 

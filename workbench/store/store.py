@@ -19,9 +19,10 @@ from workbench.core.errors import StoreError
 from workbench.store import layout
 from workbench.store.atomic import fsync_dir, remove_tree, write_json_atomic
 from workbench.store.inputs import InputCache, InputKey
+from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, TableSchema
-from workbench.store.views import create_views, sql_string
+from workbench.store.views import create_views, register_labels, sql_string
 from workbench.store.writer import RunWriter, recover_unit
 
 if TYPE_CHECKING:
@@ -56,6 +57,8 @@ class Store:
         self.root = root
         self.readonly = readonly
         self._inputs = InputCache(layout.inputs_db(root), readonly=readonly)
+        self.labels = LabelLog(layout.labels_db(root), readonly=readonly)
+        """The label event log (``labels.sqlite``); its current labels are the ``labels`` view."""
 
     # -- opening ---------------------------------------------------------------------------------
 
@@ -281,15 +284,20 @@ class Store:
         return pa.concat_tables(parts) if len(parts) > 1 else parts[0]
 
     def connect(self) -> duckdb.DuckDBPyConnection:
-        """An in-memory DuckDB connection with one view per table over the committed Parquet files."""
+        """An in-memory DuckDB connection with one view per table over the committed Parquet files,
+        and the ``labels`` view of the current labels (a snapshot taken now)."""
         import duckdb  # heavy: kept out of 'workbench --help'
 
         con = duckdb.connect(":memory:")
         try:
             create_views(con, self.root)
+            register_labels(con, self.labels.table())
         except duckdb.Error as err:
             con.close()
             raise StoreError(f"cannot read the store at {self.root} ({_one_line(err)})") from err
+        except StoreError:
+            con.close()
+            raise
         return con
 
     def query(self, sql: str) -> pa.Table:

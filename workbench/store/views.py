@@ -14,7 +14,7 @@ from workbench.store.schemas import TABLES, TableSchema
 if TYPE_CHECKING:
     import duckdb
 
-__all__ = ["create_views", "duckdb_type", "sql_string"]
+__all__ = ["LABELS_VIEW", "create_views", "duckdb_type", "register_labels", "sql_string"]
 
 _SIMPLE = {
     pa.string(): "VARCHAR",
@@ -27,6 +27,7 @@ _SIMPLE = {
     pa.float64(): "DOUBLE",
 }
 _GLOB_CHARS = frozenset("*?[]{}")
+LABELS_VIEW = "labels"
 
 
 def duckdb_type(kind: pa.DataType) -> str:
@@ -80,3 +81,12 @@ def create_views(con: duckdb.DuckDBPyConnection, root: Path) -> None:
             cols = ", ".join(_ident(c) for c in table.column_names)
             select = f"SELECT {cols} FROM read_parquet({source}, union_by_name = true)"
         con.execute(f"CREATE OR REPLACE VIEW {_ident(table.name)} AS {select}")
+
+
+def register_labels(con: duckdb.DuckDBPyConnection, labels: pa.Table) -> None:
+    """Make the current labels (an Arrow table, see :mod:`workbench.store.labels`) the ``labels`` view.
+
+    DuckDB cannot read SQLite here without downloading an extension, so the labels are materialised
+    once per connection: the view is a snapshot taken when the connection opens.
+    """
+    con.register(LABELS_VIEW, labels)

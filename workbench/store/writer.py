@@ -221,7 +221,7 @@ class RunWriter:
     # -- commit / abort --------------------------------------------------------------------------
 
     def commit(self) -> None:
-        """Close the files (empty ones for tables never appended), write the manifest, publish atomically.
+        """Close the files (empty ones for run tables never appended), write the manifest, publish.
 
         After it returns the unit is durable (fsynced) and visible; the lock is released.
         """
@@ -256,8 +256,12 @@ class RunWriter:
         self._close()
 
     def _finish_files(self) -> dict[str, dict[str, object]]:
+        # A run gets every run table (empty ones too); a features unit holds only what its producer
+        # wrote (obstacles, push events, predictions and replays each have their own config keys).
         tables: dict[str, dict[str, object]] = {}
-        for schema in tables_in_scope(self.scope):
+        schemas = (tables_in_scope(self.scope) if self.scope == "run"
+                   else [TABLES[name] for name in sorted(self._sinks)])
+        for schema in schemas:
             sink = self._sinks.get(schema.name)
             if sink is None:
                 sink = _TableSink(schema, layout.table_file(self._staging, schema.name))

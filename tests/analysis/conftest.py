@@ -1,0 +1,8 @@
+"""Fixtures of the analysis tests: the synthetic campaign factory of ``pushdata.py`` on the import path."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))

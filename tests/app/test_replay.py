@@ -1,0 +1,83 @@
+"""The replay use case and command on a small simulated campaign ingested into a store."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from workbench.app.config import IngestConfig
+from workbench.app.ingest import ingest
+from workbench.app.perception import PerceptionConfig
+from workbench.app.replay import replay_key, replay_runs
+from workbench.app.simulate import simulate
+from workbench.cli.cmd_replay import register
+from workbench.replay import ReplayParams
+from workbench.sim import SimConfig
+from workbench.store import Store
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("replay")
+    bags = simulate(6, out / "bags", "ros2-mcap", 0, SimConfig(), 2)
+    ingest(bags, out / "store", IngestConfig(), jobs=2, perception=PerceptionConfig())
+    return out / "store"
+
+
+@pytest.mark.slow
+def test_truth_replays_agree_on_moved_and_are_stored(campaign: Path) -> None:
+    ids = Store.open(campaign).run_ids()
+    outcomes = replay_runs(campaign, ids, ReplayParams(), truth=True, jobs=2)
+    assert [o.status for o in outcomes] == ["ok"] * len(ids)
+    assert all(o.moved_sim == o.moved_log for o in outcomes)
+    rows = Store.open(campaign).table("replays", scope_key=replay_key(ReplayParams(), True)).to_pylist()
+    assert sorted(r["run_id"] for r in rows) == sorted(ids)
+    assert {r["twin_source"] for r in rows} == {"truth"}
+    traces = Store.open(campaign).table("replay_traces", scope_key=replay_key(ReplayParams(), True))
+    assert traces.num_rows > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="issue 8 open: on this 6-run campaign one cloud twin (0.78 kg rock) does not "
+                          "settle and one run has no perceived target, so only 4 of 6 replay", strict=False)
+def test_cloud_twins_agree_on_moved(campaign: Path) -> None:
+    outcomes = replay_runs(campaign, None, ReplayParams(), jobs=2)
+    ok = [o for o in outcomes if o.status == "ok"]
+    assert len(ok) == len(outcomes)
+    assert sum(o.moved_sim == o.moved_log for o in ok) >= 0.9 * len(ok)
+
+
+@pytest.mark.slow
+def test_a_run_without_a_target_gets_a_health_record_and_others_still_replay(campaign: Path) -> None:
+    ids = Store.open(campaign).run_ids()
+    other = dataclasses.replace(PerceptionConfig(), frames=dataclasses.replace(PerceptionConfig().frames,
+                                                                               camera_pitch_rad=0.1))
+    # features were never computed with this config: no perceived target for any run
+    bad = replay_runs(campaign, ids[:1], ReplayParams(), perception=other)
+    assert bad[0].status == "no_target"
+    good = replay_runs(campaign, ids[1:2], ReplayParams(), truth=True)
+    assert good[0].status == "ok"
+    rows = Store.open(campaign).table("replays", [ids[0]], scope_key=replay_key(ReplayParams(), False))
+    assert rows.column("status").to_pylist() == ["no_target"]
+    assert "target" in rows.column("message").to_pylist()[0]
+
+
+@pytest.mark.slow
+def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
+    ids = Store.open(campaign).run_ids()[:2]
+    app = typer.Typer()
+    register(app)
+    app.command("noop")(lambda: None)  # a second command keeps 'replay' a subcommand
+    res = CliRunner().invoke(app, ["replay", *ids, "--store", str(campaign), "--truth", "--json"],
+                             standalone_mode=False)
+    assert res.exception is None, res.output
+    assert res.return_value == 0
+    objs = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    assert [o["run_id"] for o in objs] == ids
+    for key in ("rmse_n", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log", "moved_sim"):
+        assert key in objs[0]

@@ -1,0 +1,33 @@
+"""Replay test data: simulated experiments in memory turned into replay cases (no bag needed)."""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from workbench.replay import PushLog, ReplayCase
+from workbench.sim import ExperimentResult, PhysicsConfig, SimConfig, simulate_experiment
+
+
+@functools.lru_cache(maxsize=32)
+def experiment(index: int, mu: float = 0.6, seed: int = 0) -> ExperimentResult:
+    """Run ``index`` of a campaign with static friction ``mu`` (kinetic 5/6 of it)."""
+    cfg = SimConfig(physics=PhysicsConfig(mu_static=mu, mu_kinetic=mu * 5.0 / 6.0))
+    return simulate_experiment(cfg, seed, index)
+
+
+def truth_case(result: ExperimentResult, with_poses: bool = True) -> ReplayCase:
+    """The replay case of an in-memory experiment, its twin from the ground truth."""
+    w = result.wrench
+    poses = result.ee_poses
+    log = PushLog(
+        wrench_ns=np.asarray(w.stamp_ns, dtype=np.int64),
+        force_n=np.asarray(w.force_n, dtype=np.float64),
+        pose_ns=np.array([p.header_stamp_ns for p in poses], dtype=np.int64) if with_poses else None,
+        pose_m=np.array([p.position_m for p in poses], dtype=np.float64) if with_poses else None,
+        pose_quat_xyzw=(np.array([p.orientation_xyzw for p in poses], dtype=np.float64) if with_poses
+                        else None),
+        moved=bool(result.truth["moved"]),
+    )
+    return ReplayCase(result.name, "truth", log, truth=result.truth)

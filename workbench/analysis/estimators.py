@@ -1,0 +1,146 @@
+"""Regressors by name, each a scikit-learn Pipeline (StandardScaler, then the model) with a
+predictive normal distribution.
+
+``bayesian_ridge`` is the study's model; ``gaussian_process`` (an RBF kernel plus white noise on the
+standardised features) is the non-linear comparison. Both predict a mean and a standard deviation
+that includes the noise, so the predictive intervals can be checked against held-out runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Final
+
+import numpy as np
+import numpy.typing as npt
+
+from workbench.analysis.config import FitConfig
+from workbench.core.errors import AnalysisError
+
+__all__ = ["ESTIMATORS", "Coefficient", "EstimatorSpec", "coefficients", "fit_estimator", "make_estimator",
+           "predict_normal"]
+
+FloatArray = npt.NDArray[np.float64]
+_BATCH: Final = 65_536
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """A regressor the fit can use: ``build(config)`` returns an unfitted Pipeline; ``linear`` says
+    whether it has coefficients; ``max_rows(config)`` caps the training rows (None: all)."""
+
+    name: str
+    description: str
+    build: Callable[[FitConfig], Any]
+    linear: bool
+    max_rows: Callable[[FitConfig], int | None]
+
+
+def _bayesian_ridge(config: FitConfig) -> Any:
+    from sklearn.linear_model import BayesianRidge
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    del config
+    return Pipeline([("scaler", StandardScaler()), ("model", BayesianRidge())])
+
+
+def _gaussian_process(config: FitConfig) -> Any:
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    kernel = (ConstantKernel(1.0) * RBF(length_scale=1.0)
+              + WhiteKernel(noise_level=0.1, noise_level_bounds=(1e-10, 1e3)))
+    gp = GaussianProcessRegressor(kernel=kernel, normalize_y=True, n_restarts_optimizer=0,
+                                  random_state=config.seed)
+    return Pipeline([("scaler", StandardScaler()), ("model", gp)])
+
+
+ESTIMATORS: Final[Mapping[str, EstimatorSpec]] = {
+    "bayesian_ridge": EstimatorSpec("bayesian_ridge", "StandardScaler + BayesianRidge (the study's model)",
+                                    _bayesian_ridge, True, lambda _cfg: None),
+    "gaussian_process": EstimatorSpec(
+        "gaussian_process", "StandardScaler + GaussianProcessRegressor (constant * RBF + white noise)",
+        _gaussian_process, False, lambda cfg: cfg.max_gp_samples),
+}
+"""Every estimator by name."""
+
+
+def _spec(name: str) -> EstimatorSpec:
+    try:
+        return ESTIMATORS[name]
+    except KeyError:
+        raise AnalysisError(f"unknown estimator {name!r} (estimators: {', '.join(ESTIMATORS)})") from None
+
+
+def make_estimator(config: FitConfig) -> Any:
+    """An unfitted Pipeline for ``config.estimator``."""
+    return _spec(config.estimator).build(config)
+
+
+def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray) -> Any:
+    """Fit a new Pipeline on features ``x`` (n, d) and target ``y`` (n,); estimators with a row cap
+    train on a random subset (seeded by ``config.seed``)."""
+    if x.shape[0] < 2:
+        raise AnalysisError(f"need at least 2 training rows to fit; got {x.shape[0]}")
+    spec = _spec(config.estimator)
+    cap = spec.max_rows(config)
+    if cap is not None and x.shape[0] > cap:
+        rows = np.sort(np.random.default_rng(config.seed).choice(x.shape[0], size=cap, replace=False))
+        x, y = x[rows], y[rows]
+    pipeline = spec.build(config)
+    pipeline.fit(x, y)
+    return pipeline
+
+
+def predict_normal(pipeline: Any, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Predictive mean and standard deviation (N) for each row of ``x`` (in batches)."""
+    n = x.shape[0]
+    mean = np.empty(n, dtype=np.float64)
+    std = np.empty(n, dtype=np.float64)
+    for lo in range(0, n, _BATCH):
+        mu, sd = pipeline.predict(x[lo:lo + _BATCH], return_std=True)
+        mean[lo:lo + _BATCH] = mu
+        std[lo:lo + _BATCH] = sd
+    return mean, std
+
+
+@dataclass(frozen=True)
+class Coefficient:
+    """One feature's weight and posterior standard deviation: ``coef``/``std`` per standard
+    deviation of the feature (N per sd, "standardised"), ``coef_original``/``std_original`` per unit
+    of the feature (N per m, per rad, ...).
+
+    The posterior treats rows as independent. Frames of one run share its label, so with F
+    near-identical frames per run the honest spread is up to sqrt(F) times larger; the grouped
+    cross-validation's fold-to-fold spread shows how much the fit really varies.
+    """
+
+    coef: float
+    std: float
+    coef_original: float
+    std_original: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"coef": self.coef, "std": self.std, "coef_original": self.coef_original,
+                "std_original": self.std_original}
+
+
+def coefficients(pipeline: Any, features: Sequence[str]) -> tuple[dict[str, Coefficient], float | None]:
+    """Coefficients by feature and the intercept in original units (N), for a fitted linear Pipeline
+    (``({}, None)`` for a non-linear one)."""
+    model = pipeline.named_steps["model"]
+    if not hasattr(model, "coef_") or not hasattr(model, "sigma_"):
+        return {}, None
+    scaler = pipeline.named_steps["scaler"]
+    coef = np.asarray(model.coef_, dtype=np.float64)
+    sd = np.sqrt(np.clip(np.diag(np.asarray(model.sigma_, dtype=np.float64)), 0.0, None))
+    scale = np.asarray(scaler.scale_, dtype=np.float64)
+    mean = np.asarray(scaler.mean_, dtype=np.float64)
+    out = {name: Coefficient(float(coef[j]), float(sd[j]), float(coef[j] / scale[j]), float(sd[j] / scale[j]))
+           for j, name in enumerate(features)}
+    intercept = float(model.intercept_) - float(np.sum(coef * mean / scale))
+    return out, intercept

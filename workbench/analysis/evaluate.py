@@ -1,0 +1,171 @@
+"""Fit and evaluate: both splits, grouped cross-validation, and the final fit on every row.
+
+:func:`fit_and_evaluate` returns the final Pipeline (fitted on all rows) and an :class:`Evaluation`
+whose :meth:`~Evaluation.as_dict` is what ``workbench fit --json`` prints: the headline split's
+metrics at the top level, both splits under ``splits``, the folds under ``cv`` and the final
+model's coefficients.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from workbench.analysis.config import FitConfig, SplitKind
+from workbench.analysis.estimators import Coefficient, coefficients, fit_estimator, predict_normal
+from workbench.analysis.matrix import Matrices
+from workbench.analysis.metrics import decision_metrics, p_pushable, regression_metrics
+from workbench.analysis.splits import grouped_folds, split_indices
+from workbench.core.errors import AnalysisError
+
+__all__ = ["CvResult", "Evaluation", "SplitResult", "evaluate_split", "fit_and_evaluate", "score"]
+
+FloatArray = npt.NDArray[np.float64]
+_HEADLINE = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "precision", "recall", "f1")
+
+
+def score(y: FloatArray, mean: FloatArray, std: FloatArray, config: FitConfig) -> dict[str, float]:
+    """Regression, calibration and decision metrics of predictions against ``y``."""
+    out = regression_metrics(y, mean, std)
+    out.update(decision_metrics(y, p_pushable(mean, std, config.delta_n), config.delta_n, config.p_min))
+    return out
+
+
+@dataclass(frozen=True)
+class SplitResult:
+    """Metrics on the test side of one split. ``shared_runs``: runs with rows on both sides (0 for
+    the run split; most runs for the random split: the leak)."""
+
+    split: SplitKind
+    n_train: int
+    n_test: int
+    n_train_runs: int
+    n_test_runs: int
+    shared_runs: int
+    metrics: Mapping[str, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"split": self.split, "n_train": self.n_train, "n_test": self.n_test,
+                "n_train_runs": self.n_train_runs, "n_test_runs": self.n_test_runs,
+                "shared_runs": self.shared_runs, **self.metrics}
+
+
+@dataclass(frozen=True)
+class CvResult:
+    """Grouped k-fold cross-validation: metrics per fold, their mean and standard deviation."""
+
+    folds: tuple[Mapping[str, float], ...]
+    mean: Mapping[str, float]
+    std: Mapping[str, float]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"k": len(self.folds), "mean": dict(self.mean), "std": dict(self.std),
+                "folds": [dict(f) for f in self.folds]}
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Everything measured in one fit (see the module docstring)."""
+
+    estimator: str
+    features: tuple[str, ...]
+    split: SplitKind
+    splits: Mapping[SplitKind, SplitResult]
+    cv: CvResult | None
+    coefficients: Mapping[str, Coefficient]
+    intercept_n: float | None
+    n_rows: int
+    n_runs: int
+    n_dropped_rows: int
+    delta_n: float
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def headline(self) -> SplitResult:
+        return self.splits[self.split]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: the headline split's numbers at the top level, then the details."""
+        head = self.headline
+        out: dict[str, Any] = {"split": self.split, "n_train": head.n_train, "n_test": head.n_test}
+        out.update({k: _clean(head.metrics[k]) for k in _HEADLINE})
+        out["coefficients"] = {k: {kk: _clean(vv) for kk, vv in c.as_dict().items()}
+                               for k, c in self.coefficients.items()}
+        out["intercept_n"] = _clean(self.intercept_n)
+        out.update({
+            "estimator": self.estimator, "features": list(self.features), "delta_n": self.delta_n,
+            "n_rows": self.n_rows, "n_runs": self.n_runs, "n_dropped_rows": self.n_dropped_rows,
+            "splits": {k: {kk: _clean(vv) for kk, vv in v.as_dict().items()} for k, v in self.splits.items()},
+            "cv": None if self.cv is None else _clean_tree(self.cv.as_dict()),
+        })
+        out.update(self.extra)
+        return out
+
+
+def _clean(v: Any) -> Any:
+    """NaN and infinities become None (JSON has no NaN)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _clean_tree(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {k: _clean_tree(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_clean_tree(x) for x in v]
+    return _clean(v)
+
+
+def evaluate_split(kind: SplitKind, data: Matrices, config: FitConfig) -> SplitResult:
+    """Fit on the training side of split ``kind`` and score the test side."""
+    train, test = split_indices(kind, data.groups, config.test_size, config.seed)
+    model = fit_estimator(config, data.x[train], data.y[train])
+    mean, std = predict_normal(model, data.x[test])
+    g_train, g_test = set(np.unique(data.groups[train]).tolist()), set(np.unique(data.groups[test]).tolist())
+    return SplitResult(kind, int(train.size), int(test.size), len(g_train), len(g_test),
+                       len(g_train & g_test), score(data.y[test], mean, std, config))
+
+
+def _cv(data: Matrices, config: FitConfig) -> CvResult | None:
+    if config.cv_folds == 0 or np.unique(data.groups).size < 2:
+        return None
+    folds = []
+    for train, test in grouped_folds(data.groups, config.cv_folds, config.seed):
+        model = fit_estimator(config, data.x[train], data.y[train])
+        mean, std = predict_normal(model, data.x[test])
+        folds.append(score(data.y[test], mean, std, config))
+    keys = [k for k in folds[0] if k != "n"]
+    mean_m = {k: float(np.nanmean([f[k] for f in folds])) if _any_finite(folds, k) else math.nan
+              for k in keys}
+    std_m = {k: float(np.nanstd([f[k] for f in folds])) if _any_finite(folds, k) else math.nan
+             for k in keys}
+    return CvResult(tuple(folds), mean_m, std_m)
+
+
+def _any_finite(folds: Sequence[Mapping[str, float]], key: str) -> bool:
+    return any(math.isfinite(f[key]) for f in folds)
+
+
+def fit_and_evaluate(data: Matrices, config: FitConfig) -> tuple[Any, Evaluation]:
+    """Evaluate both splits and the grouped CV, then fit the final Pipeline on every row."""
+    splits: dict[SplitKind, SplitResult] = {}
+    for kind in (config.split, "random" if config.split == "run" else "run"):
+        if kind == "run" and np.unique(data.groups).size < 2:
+            continue  # one run only: the run split does not exist; the headline check below says so
+        splits[kind] = evaluate_split(kind, data, config)
+    if config.split not in splits:
+        raise AnalysisError(f"the {config.split} split needs at least 2 runs; the dataset has "
+                            f"{np.unique(data.groups).size}")
+    cv = _cv(data, config)
+    final = fit_estimator(config, data.x, data.y)
+    coefs, intercept = coefficients(final, config.features)
+    evaluation = Evaluation(config.estimator, tuple(config.features), config.split, splits, cv, coefs,
+                            intercept, int(data.x.shape[0]), int(np.unique(data.groups).size),
+                            data.n_dropped, config.delta_n)
+    return final, evaluation

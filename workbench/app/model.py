@@ -1,0 +1,180 @@
+"""The dataset, fit and predict use cases.
+
+* :func:`make_dataset`: compute the push events the dataset needs (runs not done yet with its push
+  config), then build the training table from the store.
+* :func:`fit_model`: build the dataset, fit and evaluate (both splits, grouped CV), save the model
+  with its provenance (configs, store snapshot, package versions, metrics).
+* :func:`predict`: ingest new bags if given, then score every frame's target obstacle of the runs
+  and store the predictions under the model's id.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from workbench.analysis import (
+    Dataset,
+    DatasetConfig,
+    Evaluation,
+    FitConfig,
+    PushabilityModel,
+    build_dataset,
+    check_features,
+    fit_and_evaluate,
+    frames_for_prediction,
+    load_model,
+    matrices,
+    predict_frames,
+    save_model,
+)
+from workbench.app.config import IngestConfig
+from workbench.app.ingest import IngestResult, ingest
+from workbench.app.provenance import package_versions
+from workbench.app.push import compute_push_events, load_push_config
+from workbench.core import AnalysisError, UsageError, config_hash, config_to_dict, load_config
+from workbench.store import TABLES, Store
+
+__all__ = ["DEFAULT_MODEL", "FitResult", "ModelSetup", "PredictResult", "fit_model", "load_model_configs",
+           "make_dataset", "predict"]
+
+DEFAULT_MODEL = Path("pushability-model.pkl")
+"""Model file used when ``--out`` / ``--model`` are not given."""
+
+
+@dataclass(frozen=True)
+class ModelSetup:
+    """The dataset and fit configs of one model (hashed together into the model's config hash)."""
+
+    dataset: DatasetConfig = field(default_factory=DatasetConfig)
+    model: FitConfig = field(default_factory=FitConfig)
+
+
+def load_model_configs(path: Path | None, overrides: dict[str, Any] | None = None) -> ModelSetup:
+    """``[dataset]``, ``[push]`` and ``[model]`` of a TOML file (defaults when ``path`` is None);
+    ``overrides`` apply to ``[model]`` (e.g. ``{"split": "random"}``)."""
+    dataset = load_config(DatasetConfig, path, section="dataset")
+    dataset = replace(dataset, push=load_push_config(path))
+    model = load_config(FitConfig, path, overrides, section="model")
+    return ModelSetup(dataset, model)
+
+
+def make_dataset(store_root: Path, config: DatasetConfig | None = None, *, compute_push: bool = True
+                 ) -> Dataset:
+    """The training table of the store at ``store_root``.
+
+    With ``compute_push`` the push events of runs not yet processed with ``config.push`` are
+    computed and stored first (so the table's f_max is always the stored one).
+    """
+    cfg = config or DatasetConfig()
+    if compute_push:
+        compute_push_events(store_root, cfg.push)
+    return build_dataset(Store.open(store_root, readonly=True), cfg)
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What ``workbench fit`` made: the evaluation, the saved model (with its id) and the dataset."""
+
+    evaluation: Evaluation
+    model: PushabilityModel
+    path: Path
+    dataset: Dataset
+
+
+def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEFAULT_MODEL) -> FitResult:
+    """Build the dataset, fit and evaluate the model, save it to ``out``."""
+    cfg = setup or ModelSetup()
+    fit_cfg = cfg.model
+    dataset = make_dataset(store_root, cfg.dataset)
+    data = matrices(dataset.table, fit_cfg.features, fit_cfg.target)
+    if data.x.shape[0] < 2:
+        raise AnalysisError(f"the dataset has {data.x.shape[0]} usable row(s) (rows with NaN features are "
+                            "left out); ingest more runs")
+    pipeline, evaluation = fit_and_evaluate(data, fit_cfg)
+    model = PushabilityModel(
+        pipeline=pipeline, estimator=fit_cfg.estimator, features=tuple(fit_cfg.features),
+        target=fit_cfg.target,
+        delta_n=fit_cfg.delta_n, p_min=fit_cfg.p_min, features_hash=dataset.features_hash,
+        push_hash=dataset.push_hash, config=config_to_dict(cfg), config_hash=config_hash(cfg),
+        run_ids=dataset.run_ids, versions=package_versions(),
+        metrics={**evaluation.as_dict(), "dropped_runs": {k: list(v) for k, v in dataset.dropped.items()}},
+    )
+    saved = save_model(model, Path(out))
+    return FitResult(evaluation, saved, Path(out), dataset)
+
+
+@dataclass(frozen=True)
+class PredictResult:
+    """Predictions (the ``predictions`` table's columns), the model, the runs scored, the ingest
+    results of the bags given, and notes (runs without a target obstacle)."""
+
+    table: pa.Table
+    model: PushabilityModel
+    run_ids: tuple[str, ...]
+    ingest_results: tuple[IngestResult, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequence[Path] = (),
+            run_ids: Sequence[str] = (), ingest_config: IngestConfig | None = None, jobs: int = 1,
+            store_predictions: bool = True) -> PredictResult:
+    """Score the target obstacle of every frame of the runs (``run_ids`` plus the bags ``paths``,
+    ingested first when they are not in the store yet).
+
+    Predictions are stored as each run's ``predictions`` under the model's id (replacing earlier
+    ones of the same model) unless ``store_predictions`` is False.
+    """
+    if not paths and not run_ids:
+        raise UsageError("give bags to score or --runs with run ids of the store")
+    model = load_model(model_path)
+    results: tuple[IngestResult, ...] = ()
+    ids = list(run_ids)
+    if paths:
+        results = tuple(ingest(list(paths), store_root, ingest_config or IngestConfig(), jobs=jobs))
+        failed = [r for r in results if r.run_id is None]
+        if failed:
+            raise AnalysisError(f"cannot score {failed[0].path}: {failed[0].message}")
+        ids += [r.run_id for r in results if r.run_id is not None and r.run_id not in ids]
+    store = Store.open(store_root, readonly=not store_predictions)
+    for run_id in ids:
+        if not store.has_run(run_id):
+            raise AnalysisError(f"no run {run_id!r} in the store at {store.root}; list runs with "
+                                "'workbench runs'")
+    frames = frames_for_prediction(store, ids, model.features_hash)
+    scored = set(frames.column("run_id").to_pylist()) if frames.num_rows else set()
+    notes = _unscored(store, model, [r for r in ids if r not in scored])
+    table = predict_frames(model, frames) if frames.num_rows else _empty_predictions()
+    if store_predictions:
+        for run_id in ids:
+            rows = table.filter(pc.equal(table.column("run_id"), run_id))
+            with store.begin_run(run_id, scope_key=model.model_id, force=True) as writer:
+                if rows.num_rows:
+                    writer.append("predictions", rows)
+                writer.set_provenance(kind="predictions", model_id=model.model_id, model_path=str(model_path),
+                                      versions=package_versions())
+                writer.commit()
+    return PredictResult(table, model, tuple(ids), results, tuple(notes))
+
+
+def _unscored(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> list[str]:
+    """Notes for runs without a target obstacle under the model's feature config; an error when
+    their features exist under another config only (they would need another model)."""
+    if not run_ids:
+        return []
+    ids = ", ".join("'" + r.replace("'", "''") + "'" for r in run_ids)
+    other = store.query(f"SELECT DISTINCT run_id, config_hash FROM obstacles WHERE run_id IN ({ids}) "
+                        "ORDER BY run_id, config_hash").to_pylist()
+    for row in other:
+        check_features(model, str(row["config_hash"]), [str(row["run_id"])])
+    return [f"run {r}: no target obstacle in any frame under feature config {model.features_hash}; "
+            "nothing to score" for r in run_ids]
+
+
+def _empty_predictions() -> pa.Table:
+    return TABLES["predictions"].empty()

@@ -1,0 +1,393 @@
+"""The replay use case: gather each run's push from the store and its bag, replay it, store results.
+
+For each run: the F/T samples (the wrench topic with the most samples), the end-effector poses
+(``poses`` in the robot frame; the topic ``pose_topic`` or the one whose name says ``ee``), the
+truth sidecar beside the bag (``<name>.truth.json``), the rock label and outcome (``labels`` view),
+and for a cloud twin the last perceived frame whose features have a target obstacle: its cloud is
+re-read from the run's source bag, carried into the robot frame through the bag's tf (as ingest
+does) and featurised again for the per-point labels. Runs replay in ``jobs`` worker processes;
+results go to the ``replays`` and ``replay_traces`` tables under the key ``<params hash>`` (cloud
+twins) or ``<params hash>-truth`` (truth twins).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.app.perception import PerceptionConfig
+from workbench.core import DecodeError, WorkbenchError, config_to_dict
+from workbench.decode import MessageTypes, TransformBuffer, decode_pointcloud2, decode_tf
+from workbench.features import compute_frame_features
+from workbench.io import open_bag
+from workbench.replay import (
+    CalibrationResult,
+    CalibrationStep,
+    CloudView,
+    PushLog,
+    ReplayCase,
+    ReplayOutcome,
+    ReplayParams,
+    calibrate,
+    mean_error,
+    params_hash,
+    replay_case,
+    write_params,
+)
+from workbench.store import Store
+
+__all__ = ["CalibrationReport", "calibrate_runs", "load_case", "replay_key", "replay_runs", "sidecar_path"]
+
+
+def replay_key(params: ReplayParams, truth: bool) -> str:
+    """Features-scope key of a replay's results."""
+    return params_hash(params) + ("-truth" if truth else "")
+
+
+def sidecar_path(source: Path) -> Path:
+    """``<name>.truth.json`` beside a bag (``<name>/``, ``<name>.bag`` or ``<name>.mcap``)."""
+    name = source.name if source.is_dir() else source.stem
+    return source.parent / f"{name}.truth.json"
+
+
+def _q(text: str) -> str:
+    return "'" + text.replace("'", "''") + "'"
+
+
+def _label(store: Store, run_id: str) -> tuple[str | None, str | None]:
+    """(rock, outcome) labels of a run; (None, None) when there are none or no labels view."""
+    try:
+        rows = store.query(f"SELECT rock, outcome FROM labels WHERE run_id = {_q(run_id)}").to_pylist()
+    except WorkbenchError:
+        return None, None
+    if not rows:
+        return None, None
+    return rows[0].get("rock"), rows[0].get("outcome")
+
+
+def _read_cloud(
+    source: Path, topic: str, log_time_ns: int, stamp_ns: int, push_ns: int, perception: PerceptionConfig
+) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """The frame's points in the robot frame at the push, per-point labels and target id."""
+    robot = perception.frames.robot_frame
+    with open_bag(source) as reader:
+        types = MessageTypes(reader.connections)
+        tfs = {
+            c.id for c in reader.connections if c.msgtype in ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+        }
+        clouds = {c.id for c in reader.connections if c.topic == topic}
+        buf = TransformBuffer()
+        cloud = None
+        for msg in reader.messages([c for c in reader.connections if c.id in tfs | clouds]):
+            try:
+                if msg.connection.id in tfs:
+                    for t in decode_tf(msg, types):
+                        try:
+                            buf.add(t)
+                        except DecodeError:
+                            continue
+                elif cloud is None and msg.log_time_ns == log_time_ns:
+                    cloud = decode_pointcloud2(msg, types, extra_fields=False)
+            except DecodeError:
+                continue
+    if cloud is None:
+        raise WorkbenchError(f"{source}: frame at log time {log_time_ns} of {topic} not found again")
+    try:
+        matrix = buf.lookup(robot, cloud.frame_id, stamp_ns)
+    except DecodeError:
+        matrix = perception.frames.fallback_matrix()
+    pts = cloud.xyz.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
+    feats = compute_frame_features(
+        pts,
+        perception.features,
+        sensor_origin=(float(matrix[0, 3]), float(matrix[1, 3]), float(matrix[2, 3])),
+    )
+    # The base may have moved between the frame and the push: carry the points into the base at the push.
+    for world in ("odom", "map"):
+        if buf.can_transform(world, robot, stamp_ns) and buf.can_transform(world, robot, push_ns):
+            move = np.linalg.inv(buf.lookup(world, robot, push_ns)) @ buf.lookup(world, robot, stamp_ns)
+            pts = pts @ move[:3, :3].T + move[:3, 3]
+            break
+    return pts, feats.labels, feats.target
+
+
+def load_case(
+    store: Store, run_id: str, truth: bool, perception: PerceptionConfig, pose_topic: str | None = None
+) -> ReplayCase:
+    """Gather one run's replay inputs (never raises for missing data: the replay reports it)."""
+    rid = _q(run_id)
+    runs = store.query(f"SELECT source_path FROM runs WHERE run_id = {rid}").to_pylist()
+    if not runs:
+        raise WorkbenchError(
+            f"no run {run_id!r} in the store at {store.root}; list runs with 'workbench runs'"
+        )
+    source = Path(str(runs[0]["source_path"]))
+    topics = store.query(
+        f"SELECT topic, count(*) AS n FROM wrench WHERE run_id = {rid} GROUP BY topic ORDER BY n DESC, topic"
+    ).to_pylist()
+    if topics:
+        w = store.query(
+            f"SELECT stamp_ns, fx, fy, fz FROM wrench WHERE run_id = {rid} AND topic = "
+            f"{_q(str(topics[0]['topic']))} ORDER BY stamp_ns"
+        )
+        wrench_ns = w.column("stamp_ns").to_numpy().astype(np.int64)
+        force = np.column_stack([w.column(c).to_numpy() for c in ("fx", "fy", "fz")]).astype(np.float64)
+    else:
+        wrench_ns, force = np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    pose_topics = [
+        r["topic"]
+        for r in store.query(
+            f"SELECT DISTINCT topic FROM poses WHERE run_id = {rid} AND frame_id = "
+            f"{_q(perception.frames.robot_frame)} ORDER BY topic"
+        ).to_pylist()
+    ]
+    chosen = (
+        pose_topic
+        if pose_topic in pose_topics
+        else next(
+            (t for t in pose_topics if "ee" in str(t).lower()),
+            pose_topics[0] if len(pose_topics) == 1 else None,
+        )
+    )
+    pose_ns = pose_m = pose_q = None
+    if chosen is not None:
+        p = store.query(
+            f"SELECT stamp_ns, px, py, pz, qx, qy, qz, qw FROM poses WHERE run_id = {rid} AND "
+            f"topic = {_q(str(chosen))} ORDER BY stamp_ns"
+        )
+        pose_ns = p.column("stamp_ns").to_numpy().astype(np.int64)
+        pose_m = np.column_stack([p.column(c).to_numpy() for c in ("px", "py", "pz")]).astype(np.float64)
+        pose_q = np.column_stack([p.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")]).astype(
+            np.float64
+        )
+    sidecar = sidecar_path(source)
+    truth_doc: dict[str, Any] | None = None
+    if sidecar.is_file():
+        try:
+            truth_doc = json.loads(sidecar.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            truth_doc = None
+    rock_label, outcome = _label(store, run_id)
+    moved: bool | None = {"moved": True, "not_moved": False}.get(str(outcome)) if outcome else None
+    if moved is None and truth_doc is not None and isinstance(truth_doc.get("moved"), bool):
+        moved = bool(truth_doc["moved"])
+    log = PushLog(
+        wrench_ns=wrench_ns, force_n=force, pose_ns=pose_ns, pose_m=pose_m, pose_quat_xyzw=pose_q, moved=moved
+    )
+    if truth:
+        return ReplayCase(run_id, "truth", log, truth=truth_doc)
+    cloud = None
+    frames = store.query(
+        f"SELECT o.frame_index, f.topic, f.log_time_ns, f.stamp_ns FROM obstacles o JOIN frames f "
+        f"ON o.run_id = f.run_id AND o.frame_index = f.frame_index AND o.topic = f.topic "
+        f"WHERE o.run_id = {rid} AND o.is_target AND o.config_hash = {_q(perception.key)} "
+        "ORDER BY o.frame_index DESC LIMIT 1"
+    ).to_pylist()
+    if frames:
+        f = frames[0]
+        push_ns = int(pose_ns[0]) if pose_ns is not None and pose_ns.size else int(f["stamp_ns"])
+        pts, labels, target = _read_cloud(
+            source, str(f["topic"]), int(f["log_time_ns"]), int(f["stamp_ns"]), push_ns, perception
+        )
+        truth_mass = float(truth_doc["mass_kg"]) if truth_doc and "mass_kg" in truth_doc else None
+        cloud = CloudView(
+            points_m=pts, labels=labels, target=target, rock_label=rock_label, truth_mass_kg=truth_mass
+        )
+    return ReplayCase(run_id, "cloud", log, cloud=cloud)
+
+
+def _nan(x: float | None) -> float:
+    return float("nan") if x is None else float(x)
+
+
+def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams) -> None:
+    """Write one outcome's ``replays`` row and (when compared) its ``replay_traces``."""
+    truth = outcome.source == "truth"
+    key = replay_key(params, truth)
+    c = outcome.comparison
+    row = {
+        "params_hash": params_hash(params),
+        "twin_source": outcome.source,
+        "status": outcome.status,
+        "message": outcome.message,
+        "rmse_n": _nan(c.rmse_n if c else None),
+        "rmse_50ms_n": _nan(c.rmse_50ms_n if c else None),
+        "nrmse": _nan(c.nrmse if c else None),
+        "nrmse_50ms": _nan(c.nrmse_50ms if c else None),
+        "peak_error_n": _nan(c.peak_error_n if c else None),
+        "plateau_error_n": _nan(c.plateau_error_n if c else None),
+        "lag_s": _nan(c.lag_s if c else None),
+        "moved_log": outcome.moved_log,
+        "moved_sim": outcome.moved_sim,
+        "mass_kg": _nan(outcome.mass_kg),
+        "mu": _nan(outcome.mu),
+        "slope_rad": _nan(outcome.slope_rad),
+        "seconds": float(outcome.seconds),
+    }
+    with store.begin_run(outcome.run_id, scope_key=key, force=True) as writer:
+        writer.append("replays", {k: [v] for k, v in row.items()})
+        if c is not None:
+            writer.append(
+                "replay_traces",
+                {
+                    "params_hash": params_hash(params),
+                    "stamp_ns": c.stamp_ns,
+                    "f_log_n": c.f_log_n,
+                    "f_sim_n": c.f_sim_n,
+                    "fn_log_n": c.fn_log_n,
+                    "fn_sim_n": c.fn_sim_n,
+                },
+            )
+        writer.set_provenance(
+            replay_params=config_to_dict(params),
+            twin_source=outcome.source,
+            status=outcome.status,
+            message=outcome.message,
+        )
+        writer.commit()
+
+
+def _replay_one(
+    store_root: str, run_id: str, params: ReplayParams, truth: bool, perception: PerceptionConfig, write: bool
+) -> ReplayOutcome:
+    store = Store.open(Path(store_root))
+    try:
+        case = load_case(store, run_id, truth, perception)
+    except WorkbenchError as err:
+        outcome = ReplayOutcome(run_id, "truth" if truth else "cloud", "failed", str(err))
+    else:
+        outcome = replay_case(case, params)
+    if write and store.has_run(run_id):
+        store_outcome(store, outcome, params)
+    return outcome
+
+
+def _pool(jobs: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+
+
+def replay_runs(
+    store_root: Path,
+    run_ids: Sequence[str] | None,
+    params: ReplayParams,
+    *,
+    truth: bool = False,
+    jobs: int = 1,
+    perception: PerceptionConfig | None = None,
+    write: bool = True,
+    on_result: Callable[[ReplayOutcome], None] | None = None,
+) -> list[ReplayOutcome]:
+    """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
+
+    Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says why.
+    Results come back in run order; ``on_result`` sees each as it is ready.
+    """
+    perc = perception or PerceptionConfig()
+    store = Store.open(store_root)
+    ids = list(run_ids) if run_ids else store.run_ids()
+    results: list[ReplayOutcome] = []
+    if jobs <= 1 or len(ids) <= 1:
+        for rid in ids:
+            res = _replay_one(str(store.root), rid, params, truth, perc, write)
+            results.append(res)
+            if on_result is not None:
+                on_result(res)
+        return results
+    with _pool(jobs) as pool:
+        futures = [pool.submit(_replay_one, str(store.root), rid, params, truth, perc, write) for rid in ids]
+        for fut in futures:
+            res = fut.result()
+            results.append(res)
+            if on_result is not None:
+                on_result(res)
+    return results
+
+
+@dataclass(frozen=True)
+class CalibrationReport:
+    """A calibration over ``fit_runs``: the fit, where the parameter file went, and the error on the
+    held-out runs before (nominal parameters) and after."""
+
+    result: CalibrationResult
+    params_path: Path
+    fit_runs: tuple[str, ...]
+    held_out_runs: tuple[str, ...]
+    held_out_before: float
+    held_out_after: float
+    held_out: tuple[ReplayOutcome, ...]
+
+
+class _PoolEvaluator:
+    def __init__(self, pool: ProcessPoolExecutor | None) -> None:
+        self.pool = pool
+
+    def __call__(self, cases: Sequence[ReplayCase], params: ReplayParams) -> list[ReplayOutcome]:
+        if self.pool is None or len(cases) <= 1:
+            return [replay_case(c, params) for c in cases]
+        return list(self.pool.map(replay_case, cases, [params] * len(cases)))
+
+
+def calibrate_runs(
+    store_root: Path,
+    run_ids: Sequence[str],
+    params: ReplayParams,
+    names: Sequence[str],
+    out_path: Path,
+    *,
+    held_out: Sequence[str] = (),
+    truth: bool = False,
+    jobs: int = 1,
+    perception: PerceptionConfig | None = None,
+    xtol: float = 1e-3,
+    max_evaluations: int = 60,
+    on_step: Callable[[CalibrationStep], None] | None = None,
+) -> CalibrationReport:
+    """Fit ``names`` to ``run_ids``, write the calibrated parameter file to ``out_path``, and replay
+    ``held_out`` with the nominal and the calibrated parameters."""
+    perc = perception or PerceptionConfig()
+    store = Store.open(store_root)
+    fit_cases = [load_case(store, r, truth, perc) for r in run_ids]
+    held_cases = [load_case(store, r, truth, perc) for r in held_out]
+    pool = _pool(jobs) if jobs > 1 else None
+    try:
+        evaluator = _PoolEvaluator(pool)
+        result = calibrate(
+            fit_cases,
+            params,
+            names,
+            evaluate=evaluator,
+            xtol=xtol,
+            max_evaluations=max_evaluations,
+            on_step=on_step,
+        )
+        before = evaluator(held_cases, params) if held_cases else []
+        after = evaluator(held_cases, result.params) if held_cases else []
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    fitted = ", ".join(f"{n} = {getattr(result.params, n):.6g}" for n in result.names)
+    path = write_params(
+        result.params,
+        out_path,
+        comment=(
+            f"calibrated by workbench replay --calibrate on {len(fit_cases)} runs "
+            f"({'truth' if truth else 'cloud'} twins): {fitted}\n"
+            f"mean nrmse_50ms {result.initial_objective:.4f} -> {result.objective:.4f}"
+        ),
+    )
+    return CalibrationReport(
+        result=result,
+        params_path=path,
+        fit_runs=tuple(run_ids),
+        held_out_runs=tuple(held_out),
+        held_out_before=mean_error(before),
+        held_out_after=mean_error(after),
+        held_out=tuple(after),
+    )

@@ -1,0 +1,244 @@
+"""One replay: build the twin a case describes, settle it, drive the logged push, compare.
+
+A :class:`ReplayCase` holds plain data taken from a run (the app gathers it from the store and the
+bag): the F/T samples, the end-effector poses when logged, and either the truth sidecar or the
+perceived frame the twin is built from. :func:`replay_case` never raises for a run it cannot
+replay; it returns a :class:`ReplayOutcome` whose ``status`` says why (``no_wrench``,
+``no_target``, ``unsettled``, ``failed``), so the other runs still replay.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from workbench.core import ReplayError, SimError
+from workbench.replay.command import PushCommand, arm_config, command_from_poses, predetermined_command
+from workbench.replay.compare import ForceComparison, compare_forces, tare_onset
+from workbench.replay.params import ReplayParams
+from workbench.replay.scene import TwinSource, TwinSpec, twin_from_cloud, twin_from_truth
+from workbench.sim import PhysicsConfig, PushTwin
+
+__all__ = ["CloudView", "PushLog", "ReplayCase", "ReplayOutcome", "ReplayStatus", "build_twin", "replay_case"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+ReplayStatus = Literal["ok", "no_wrench", "no_target", "unsettled", "failed"]
+
+
+@dataclass(frozen=True)
+class PushLog:
+    """A run's logged push: F/T samples ``wrench_ns`` (n,), ``force_n`` (n, 3) in the tool frame (x the
+    push axis, z the ground normal); the tool's poses ``pose_ns`` (m,), ``pose_m`` (m, 3),
+    ``pose_quat_xyzw`` (m, 4) in the robot frame (None when not logged); ``moved``: the logged outcome
+    (label or ground truth; None when unknown)."""
+
+    wrench_ns: IntArray
+    force_n: FloatArray
+    pose_ns: IntArray | None = None
+    pose_m: FloatArray | None = None
+    pose_quat_xyzw: FloatArray | None = None
+    moved: bool | None = None
+
+
+@dataclass(frozen=True)
+class CloudView:
+    """The perceived frame a cloud twin is built from: ``points_m`` (n, 3) in the robot frame, the
+    per-point ``labels`` (n,), the ``target`` obstacle id (None: no target), the run's rock label and
+    the truth sidecar's mass (both optional)."""
+
+    points_m: FloatArray
+    labels: npt.NDArray[np.int32]
+    target: int | None
+    rock_label: str | None = None
+    truth_mass_kg: float | None = None
+
+
+@dataclass(frozen=True)
+class ReplayCase:
+    """Everything one replay needs: the run id, the twin's source and the data for it, the log."""
+
+    run_id: str
+    source: TwinSource
+    log: PushLog
+    truth: Mapping[str, Any] | None = None
+    cloud: CloudView | None = None
+
+
+@dataclass(frozen=True)
+class ReplayOutcome:
+    """Result of :func:`replay_case`: status and message, the comparison (None unless ``ok``), the
+    twin's moved verdict and its parameters, and the wall time."""
+
+    run_id: str
+    source: TwinSource
+    status: ReplayStatus
+    message: str
+    comparison: ForceComparison | None = None
+    moved_log: bool | None = None
+    moved_sim: bool | None = None
+    displacement_m: float | None = None
+    mass_kg: float | None = None
+    mass_source: str | None = None
+    mu: float | None = None
+    slope_rad: float | None = None
+    command_source: str | None = None
+    seconds: float = 0.0
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def build_twin(case: ReplayCase, params: ReplayParams) -> TwinSpec:
+    """The case's twin spec; raises :class:`ReplayError` when its source is missing or unusable."""
+    if case.source == "truth":
+        if case.truth is None:
+            raise ReplayError(
+                f"run {case.run_id}: no truth sidecar beside its bag; replay it without --truth"
+            )
+        return twin_from_truth(case.truth, params)
+    cloud = case.cloud
+    if cloud is None or cloud.target is None:
+        raise ReplayError(
+            f"run {case.run_id}: no frame with a target obstacle; the twin needs the rock's points"
+        )
+    return twin_from_cloud(
+        cloud.points_m,
+        cloud.labels,
+        cloud.target,
+        params,
+        label=cloud.rock_label,
+        truth_mass_kg=cloud.truth_mass_kg,
+    )
+
+
+def _physics(params: ReplayParams) -> PhysicsConfig:
+    return PhysicsConfig(
+        timestep_s=params.timestep_s,
+        impratio=params.impratio,
+        mu_static=params.mu,
+        mu_kinetic=params.mu_kinetic,
+        tool_mu=params.tool_mu,
+        settle_timeout_s=params.settle_timeout_s,
+    )
+
+
+def _heading_in_world(spec: TwinSpec) -> float:
+    fwd = spec.world_from_base[:3, 0]
+    return float(np.arctan2(fwd[1], fwd[0]))
+
+
+def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
+    """Replay one case with ``params``; deterministic for a given case and parameter set."""
+    t0 = time.perf_counter()
+    log = case.log
+
+    def out(status: ReplayStatus, message: str, **kw: Any) -> ReplayOutcome:
+        return ReplayOutcome(
+            case.run_id,
+            case.source,
+            status,
+            message,
+            moved_log=log.moved,
+            seconds=time.perf_counter() - t0,
+            **kw,
+        )
+
+    if log.wrench_ns.size < 10:
+        return out(
+            "no_wrench",
+            f"run {case.run_id}: no force-torque samples (no wrench topic); nothing to compare the twin with",
+        )
+    if case.source == "cloud" and (case.cloud is None or case.cloud.target is None):
+        return out(
+            "no_target",
+            f"run {case.run_id}: no perceived frame has a target obstacle; the twin needs the rock's points",
+        )
+    try:
+        spec = build_twin(case, params)
+    except ReplayError as err:
+        return out("failed", str(err))
+    info: dict[str, Any] = {
+        "mass_kg": spec.rock.mass_kg,
+        "mass_source": spec.mass_source,
+        "mu": params.mu,
+        "slope_rad": spec.slope_rad,
+    }
+    try:
+        with PushTwin(spec.ground, spec.rock, _physics(params), arm_config(params)) as twin:
+            twin.place_rock(spec.position_m, spec.quat_wxyz)
+            # A truth twin starts from the simulator's settled pose; a cloud twin must come to rest.
+            settle = twin.settle() if spec.source == "cloud" else None
+            if settle is not None and not settle.settled:
+                return out(
+                    "unsettled",
+                    f"run {case.run_id}: the twin's rock did not come to rest within "
+                    f"{params.settle_timeout_s} s ('replay.settle_timeout_s'); its "
+                    "shape or ground is not stable",
+                    **info,
+                )
+            if (
+                log.pose_ns is not None
+                and log.pose_m is not None
+                and log.pose_quat_xyzw is not None
+                and log.pose_ns.size >= 2
+            ):
+                command = command_from_poses(
+                    log.pose_ns,
+                    log.pose_m,
+                    log.pose_quat_xyzw,
+                    spec.world_from_base,
+                    log.wrench_ns,
+                    log.force_n,
+                    params,
+                )
+            else:
+                command = predetermined_command(twin, spec.normal, _heading_in_world(spec), params)
+            twin.place_arm(command.frame)
+            start_pos, _ = twin.rock_pose()
+            trace = twin.push(command.targets_m, record_every=1)
+            end_pos, _ = twin.rock_pose()
+    except SimError as err:
+        return out("failed", f"run {case.run_id}: {err}", **info)
+    info["command_source"] = command.source
+    displacement = float(np.linalg.norm(end_pos - start_pos))
+    sim_ns = command.start_ns + np.rint(trace.time_s * 1e9).astype(np.int64)
+    sim_f = trace.force_n[:, [0, 2]]
+    log_f = log.force_n[:, [0, 2]]
+    try:
+        start_ns, start_sim = _windows(command, log, sim_ns, sim_f, params)
+        comp = compare_forces(log.wrench_ns, log_f, sim_ns, sim_f, start_ns, params, start_sim_ns=start_sim)
+    except ReplayError as err:
+        return out(
+            "failed",
+            f"run {case.run_id}: {err}",
+            moved_sim=displacement > params.moved_threshold_m,
+            displacement_m=displacement,
+            **info,
+        )
+    return out(
+        "ok",
+        "",
+        comparison=comp,
+        moved_sim=displacement > params.moved_threshold_m,
+        displacement_m=displacement,
+        **info,
+    )
+
+
+def _windows(
+    command: PushCommand, log: PushLog, sim_ns: IntArray, sim_f: FloatArray, params: ReplayParams
+) -> tuple[int, int]:
+    """Start of the tare windows (log clock, twin clock)."""
+    if command.source == "poses":
+        return command.start_ns, command.start_ns
+    # No logged trajectory: the twin's clock starts at 0; place the log's window by the onsets.
+    _, _, on_sim = tare_onset(sim_ns, sim_f, int(sim_ns[0]), params)
+    first = int(log.wrench_ns[0])
+    _, _, on_log = tare_onset(log.wrench_ns, log.force_n[:, [0, 2]], first, params)
+    if on_sim is None or on_log is None:
+        return first, int(sim_ns[0])
+    return max(first, on_log - (on_sim - int(sim_ns[0]))), int(sim_ns[0])
