@@ -9,7 +9,9 @@ import pytest
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import ingest
+from workbench.app.perception import PerceptionConfig
 from workbench.app.simulate import run_demo, simulate
+from workbench.features import PushConfig
 from workbench.sim import SimConfig, truth_path
 from workbench.store import Store
 
@@ -17,9 +19,12 @@ from workbench.store import Store
 @pytest.mark.parametrize("fmt", ["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"])
 def test_simulated_bags_ingest_with_zero_health_warnings(tmp_path: Path, fmt: str) -> None:
     [bag] = simulate(1, tmp_path / "bags", fmt, 7, SimConfig(), 1)  # type: ignore[arg-type]
-    [res] = ingest([bag], tmp_path / "store", IngestConfig())
+    [res] = ingest([bag], tmp_path / "store", IngestConfig(), perception=PerceptionConfig(),
+                   push=PushConfig())
     assert res.status == "ingested"
     assert res.warnings == ()
+    assert res.n_obstacles
+    assert res.n_pushes
     assert res.n_frames > 5
     assert res.n_wrench > 1000
     tf = Store.open(tmp_path / "store").query("SELECT count(*) AS n FROM tf WHERE static").to_pylist()
