@@ -33,9 +33,9 @@ CLOUD_HZ = 10
 WRENCH_HZ = 500
 
 
-def write_bag(path: Path, target_mb: float, seed: int = 0) -> dict[str, int]:
+def write_bag(path: Path, target_mb: float, seed: int = 0, compression: str = "zstd") -> dict[str, int]:
     """Write the benchmark bag with the mcap writer and rosbags' CDR serialiser."""
-    from mcap.writer import Writer
+    from mcap.writer import CompressionType, Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
@@ -58,7 +58,7 @@ def write_bag(path: Path, target_mb: float, seed: int = 0) -> dict[str, int]:
         return ts.generate_msgdef(name, ros_version=2)[0]
 
     with path.open("wb") as fh:
-        w = Writer(fh)
+        w = Writer(fh, compression=CompressionType[compression.upper()])
         w.start(profile="ros2", library="workbench-bench")
         s_pc = w.register_schema("sensor_msgs/msg/PointCloud2", "ros2msg",
                                  msgdef("sensor_msgs/msg/PointCloud2").encode())
@@ -169,14 +169,16 @@ def main() -> None:
     ap.add_argument("--mb", type=float, default=500.0, help="bag size in MB")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--keep", type=Path, default=None, help="folder to keep the bag in")
+    ap.add_argument("--compression", choices=["zstd", "lz4", "none"], default="zstd",
+                    help="MCAP chunk compression of the benchmark bag")
     args = ap.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="wb-bench-"))
     work.mkdir(parents=True, exist_ok=True)
-    bag = work / "bench.mcap"
-    half = work / "bench-half.mcap"
+    bag = work / f"bench-{args.compression}.mcap"
+    half = work / f"bench-{args.compression}-half.mcap"
     if not bag.exists():
-        counts = write_bag(bag, args.mb)
-        write_bag(half, args.mb / 2)
+        counts = write_bag(bag, args.mb, compression=args.compression)
+        write_bag(half, args.mb / 2, compression=args.compression)
         print(f"wrote {bag} ({bag.stat().st_size / 1e6:.0f} MB): {counts}")
     size_mb = bag.stat().st_size / 1e6
     store = work / "store"
@@ -203,7 +205,7 @@ def main() -> None:
         "peak_rss_mib_full": round(rss_full),
         "peak_rss_mib_half": round(rss_half),
     }
-    print(f"bag: {size_mb:.0f} MB, medians of {args.repeat}")
+    print(f"bag: {size_mb:.0f} MB ({args.compression} chunks), medians of {args.repeat}")
     print(f"raw read                 {result['raw_read_mb_s']:>7} MB/s")
     print(f"mcap raw iteration       {result['mcap_iterate_mb_s']:>7} MB/s")
     print(f"ingest --no-features     {result['ingest_no_features_mb_s']:>7} MB/s   "

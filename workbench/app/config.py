@@ -4,7 +4,7 @@ A config file may hold several sections, one per use case::
 
     [ingest]
     topics = ["/camera/points", "/ft_sensor/wrench"]
-    view_voxel_m = 0.05
+    view_voxel_m = 0.05        # merge the viewing copy's points per 5 cm voxel (default 0: off)
 
     [ingest.time_sources]
     "/ft_sensor/wrench" = "log"
@@ -26,7 +26,7 @@ DEFAULT_STORE = Path("workbench-store")
 TimeSourceChoice = Literal["auto", "header", "log"]
 
 _INGEST_CONSTRAINTS: dict[str, Interval | OneOf] = {
-    "view_voxel_m": Interval(float, 0, None, closed="neither"),
+    "view_voxel_m": Interval(float, 0, None, closed="left"),
     "view_max_points": Interval(int, 1, None),
     "time_source": OneOf(("auto", "header", "log")),
     "batch_rows": Interval(int, 1, None),
@@ -41,7 +41,9 @@ class IngestConfig:
     and PoseStamped topics, which later stages use). ``time_source`` ``auto`` takes the header stamp
     and falls back to the log time when the header stamp is zero; ``time_sources`` overrides it per
     topic. The viewing copy of each cloud is thinned to at most ``view_max_points`` points by an
-    even stride, then points sharing a voxel of ``view_voxel_m`` are merged (their mean).
+    even stride; with ``view_voxel_m > 0`` points sharing a voxel of that size are then merged (their
+    mean). The merge is off by default: it costs about 0.3 ms a frame, a sixth of an uncompressed
+    bag's ingest time, and the thinned copy already serves the top and side views.
     ``batch_rows`` sets how much is buffered before it is written: wrench rows per batch (frames: a
     quarter of it; viewing-copy points: 100 times it, about 24 MB). The first write opens the run
     and waits for the input's content hash, which is computed in a background thread meanwhile.
@@ -50,7 +52,7 @@ class IngestConfig:
     topics: tuple[str, ...] = ()
     time_source: TimeSourceChoice = "auto"
     time_sources: dict[str, TimeSourceChoice] = field(default_factory=dict)
-    view_voxel_m: float = 0.05
+    view_voxel_m: float = 0.0
     view_max_points: int = 4096
     batch_rows: int = 20_000
 

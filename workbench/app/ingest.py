@@ -203,7 +203,8 @@ class _RunSink:
             sample = xyz
             if sample.shape[0] > self.config.view_max_points:
                 sample = sample[:: -(-sample.shape[0] // self.config.view_max_points)]
-            view = voxel_downsample(sample, self.config.view_voxel_m).centroids.astype(np.float32)
+            view = (voxel_downsample(sample, self.config.view_voxel_m).centroids.astype(np.float32)
+                    if self.config.view_voxel_m > 0 else sample.copy())
             self.cloud_parts.append((topic, self.n_frames, stamp_ns, view))
             self.cloud_points += view.shape[0]
         else:

@@ -82,8 +82,23 @@ class _Field:
 def _layout(fields: Sequence[PointFieldLike], point_step: int, byteorder: str) -> dict[str, _Field]:
     """Usable fields by name: known datatype, inside ``point_step``; first of duplicate names wins.
 
-    Packed colours are read as uint32 (their float32 bits are the colour bytes).
+    Packed colours are read as uint32 (their float32 bits are the colour bytes). Layouts repeat from
+    message to message, so they are cached by their description (the result must not be mutated).
     """
+    key = (tuple((str(f.name), int(f.offset), int(f.datatype), int(f.count)) for f in fields), point_step,
+           byteorder)
+    cached = _LAYOUTS.get(key)
+    if cached is None:
+        cached = _build_layout(fields, point_step, byteorder)
+        if len(_LAYOUTS) < 256:
+            _LAYOUTS[key] = cached
+    return cached
+
+
+_LAYOUTS: dict[tuple[object, ...], dict[str, _Field]] = {}
+
+
+def _build_layout(fields: Sequence[PointFieldLike], point_step: int, byteorder: str) -> dict[str, _Field]:
     out: dict[str, _Field] = {}
     for f in fields:
         name = str(f.name)

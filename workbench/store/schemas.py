@@ -219,6 +219,7 @@ _CLOUDS = TableSchema(
         _stamp("the frame"),
         *_floats("x y z", _F32, "{axis} coordinate of the point in the cloud's frame_id", "m"),
     ),
+    compression="snappy",
 )
 
 _TF = TableSchema(
