@@ -38,7 +38,10 @@ def test_the_demo_simulates_ingests_and_summarises(tmp_path: Path) -> None:
     assert [r.status for r in res.ingest_results] == ["ingested"] * 3
     assert len(res.summary) == 3
     assert all(row["health"] == "ok" and row["n_frames"] > 0 for row in res.summary)
-    assert set(res.stage_s) == {"simulate", "ingest", "label", "fit"}
+    assert set(res.stage_s) == {"simulate", "ingest", "label", "fit", "report"}
+    assert res.report is not None
+    assert res.report.is_file()
+    assert (tmp_path / "demo" / "report.pdf").is_file()
     assert res.n_labelled == 3
     assert res.model is not None
     assert res.model.is_file()

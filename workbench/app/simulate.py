@@ -20,6 +20,7 @@ from workbench.app.ingest import IngestResult, ingest
 from workbench.app.label import import_labels
 from workbench.app.model import ModelSetup, fit_model
 from workbench.app.perception import PerceptionConfig
+from workbench.app.report import make_report
 from workbench.core import load_config
 from workbench.features import PushConfig
 from workbench.sim import BagFormatName, SimConfig, simulate_campaign, truth_path
@@ -52,6 +53,7 @@ class DemoResult:
     model: Path | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
     n_labelled: int = 0
+    report: Path | None = None
 
 
 def write_truth_labels(results: list[IngestResult], out: Path) -> int:
@@ -81,7 +83,7 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
              on_done: Callable[[int, Path], None] | None = None) -> DemoResult:
     """Simulate ``n_runs`` experiments to ``out_dir/bags``, ingest them into ``out_dir/store``
     (perception features and push events included), import the simulator's ground truth as labels,
-    fit the model to ``out_dir/model.pkl``."""
+    fit the model to ``out_dir/model.pkl`` and render ``out_dir/report.html`` and ``report.pdf``."""
     say = on_stage or (lambda _s: None)
     stage_s: dict[str, float] = {}
     bags_dir, store_dir = out_dir / "bags", out_dir / "store"
@@ -105,6 +107,10 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
     say(f"fitting the pushability model into {model_path}")
     fit = fit_model(store_dir, ModelSetup(), model_path)
     stage_s["fit"] = time.perf_counter() - t
+    t = time.perf_counter()
+    say(f"rendering the report into {out_dir}")
+    report = make_report(store_dir, out_dir, model_path=model_path, fmt="both")
+    stage_s["report"] = time.perf_counter() - t
     store = Store.open(store_dir, readonly=True)
     summary = store.query(
         "WITH peak AS (SELECT run_id, max(sqrt(fx*fx + fy*fy + fz*fz)) AS f FROM wrench GROUP BY run_id), "
@@ -116,4 +122,4 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
         "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
         "ORDER BY run").to_pylist()
     return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path,
-                      fit.evaluation.as_dict(), n_labelled)
+                      fit.evaluation.as_dict(), n_labelled, report.files.main)

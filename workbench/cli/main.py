@@ -300,12 +300,13 @@ def simulate(
 
 @app.command()
 def demo(
-    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of simulated experiments.")] = 36,
+    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of simulated experiments.")] = 90,
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("reports/demo"),
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 2,
     seed: Annotated[int, typer.Option("--seed", help="Campaign seed.")] = 0,
 ) -> int:
-    """The main job on built-in data: simulate a campaign, ingest it, and summarise the store."""
+    """The main job on built-in data: simulate a campaign, ingest it, label it from the simulator's
+    truth, fit the model and render the report."""
     from workbench.app.simulate import run_demo
 
     res = run_demo(runs_, out, seed=seed, jobs=jobs, on_stage=lambda s: typer.echo(f"== {s}"))
@@ -327,14 +328,17 @@ def demo(
     typer.echo(f"Model file: {res.model}")
     typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
     typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
+    if res.report is not None:
+        typer.echo(f"Report: open {res.report}")
     bad = [r for r in res.ingest_results if r.status in ("failed", "damaged") or r.warnings]
     return EXIT_FAILURE if bad else EXIT_OK
 
 
 def _register_commands() -> None:
-    from workbench.cli import cmd_label, cmd_model, cmd_replay
+    from workbench.cli import cmd_label, cmd_model, cmd_replay, cmd_report
 
     cmd_model.register(app)
+    cmd_report.register(app)
     cmd_replay.register(app)
     app.add_typer(cmd_label.label_app, name="label")
 

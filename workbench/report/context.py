@@ -45,12 +45,14 @@ class DataTable:
     def __post_init__(self) -> None:
         for row in self.rows:
             if len(row) != len(self.columns):
-                raise ReportError(f"table {self.name!r}: a row has {len(row)} values for "
-                                  f"{len(self.columns)} columns")
+                raise ReportError(
+                    f"table {self.name!r}: a row has {len(row)} values for {len(self.columns)} columns"
+                )
 
     @classmethod
-    def from_records(cls, name: str, columns: Sequence[str], records: Sequence[Mapping[str, Cell]]
-                     ) -> DataTable:
+    def from_records(
+        cls, name: str, columns: Sequence[str], records: Sequence[Mapping[str, Cell]]
+    ) -> DataTable:
         """A table from dicts (missing keys become None)."""
         return cls(name, tuple(columns), tuple(tuple(r.get(c) for c in columns) for r in records))
 
@@ -63,8 +65,9 @@ class DataTable:
         try:
             j = self.columns.index(name)
         except ValueError:
-            raise ReportError(f"table {self.name!r} has no column {name!r} "
-                              f"(columns: {', '.join(self.columns)})") from None
+            raise ReportError(
+                f"table {self.name!r} has no column {name!r} (columns: {', '.join(self.columns)})"
+            ) from None
         return [row[j] for row in self.rows]
 
     def floats(self, name: str) -> list[float]:
@@ -144,7 +147,9 @@ class ReportContext:
         keys = [s.key for s in self.sections]
         unknown = [k for k in keys if k not in SECTION_TITLES]
         if unknown:
-            raise ReportError(f"unknown report section {unknown[0]!r} (sections: {', '.join(SECTION_TITLES)})")
+            raise ReportError(
+                f"unknown report section {unknown[0]!r} (sections: {', '.join(SECTION_TITLES)})"
+            )
         if len(set(keys)) != len(keys):
             raise ReportError("a report section appears twice")
 

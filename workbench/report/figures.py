@@ -48,12 +48,32 @@ def _groups(table: DataTable, *keys: str) -> list[tuple[Any, ...]]:
     return list(seen)
 
 
+def _f(v: object) -> float:
+    """A cell as a float (None and non-numbers: NaN)."""
+    if isinstance(v, bool | int | float):
+        return float(v)
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return math.nan
+    return math.nan
+
+
 def _label(v: object) -> str:
     return "(unset)" if v is None else str(v)
 
 
-def _grouped_bars(ax: Axes, table: DataTable, outer: str, inner: str, value: str, err: str | None,
-                  count: str | None, ylabel: str) -> None:
+def _grouped_bars(
+    ax: Axes,
+    table: DataTable,
+    outer: str,
+    inner: str,
+    value: str,
+    err: str | None,
+    count: str | None,
+    ylabel: str,
+) -> None:
     """Bars of ``value`` per ``outer`` group (x positions), one bar per ``inner`` value (colours)."""
     outers = [g[0] for g in _groups(table, outer)]
     inners = [g[0] for g in _groups(table, inner)]
@@ -67,17 +87,33 @@ def _grouped_bars(ax: Axes, table: DataTable, outer: str, inner: str, value: str
                 continue
             xs.append(i - 0.4 + width * (j + 0.5))
             v = rec[value]
-            ys.append(math.nan if v is None else float(v))  # type: ignore[arg-type]
+            ys.append(_f(v))
             e = rec[err] if err else None
-            es.append(0.0 if e is None or not math.isfinite(float(e)) else float(e))  # type: ignore[arg-type]
+            es.append(_f(e) if math.isfinite(_f(e)) else 0.0)
             ns.append(rec[count] if count else None)
-        bars = ax.bar(xs, ys, width=width * 0.95, color=colour(j), label=_label(inn),
-                      yerr=es if err else None, capsize=3, error_kw={"elinewidth": 1.0})
+        bars = ax.bar(
+            xs,
+            ys,
+            width=width * 0.95,
+            color=colour(j),
+            label=_label(inn),
+            yerr=es if err else None,
+            capsize=3,
+            error_kw={"elinewidth": 1.0},
+        )
         if count:
             for bar, n in zip(bars, ns, strict=True):
-                ax.annotate(f"n={n}", (bar.get_x() + bar.get_width() / 2, 0), xytext=(0, 2),
-                            textcoords="offset points", ha="center", va="bottom", fontsize=7, rotation=90,
-                            color="white" if bar.get_height() > 0 else "black")
+                ax.annotate(
+                    f"n={n}",
+                    (bar.get_x() + bar.get_width() / 2, 0),
+                    xytext=(0, 2),
+                    textcoords="offset points",
+                    ha="center",
+                    va="bottom",
+                    fontsize=7,
+                    rotation=90,
+                    color="white" if bar.get_height() > 0 else "black",
+                )
     ax.set_xticks(range(len(outers)), [_label(o) for o in outers])
     ax.set_ylabel(ylabel)
     if len(inners) > 1 or inners != [None]:
@@ -92,8 +128,11 @@ def _campaign(section: Section) -> list[ReportFigure]:
     ax1.set_xlabel("terrain (label)")
     ax1.set_title("Runs by terrain and rock")
     cov = section.table("label_coverage")
-    ax2.bar([str(s) for s in cov.column("status")], cov.floats("n_runs"),
-            color=[colour(i) for i in range(cov.n_rows)])
+    ax2.bar(
+        [str(s) for s in cov.column("status")],
+        cov.floats("n_runs"),
+        color=[colour(i) for i in range(cov.n_rows)],
+    )
     ax2.set_ylabel("runs (count)")
     ax2.set_xlabel("label status")
     ax2.set_title("Label coverage")
@@ -104,11 +143,18 @@ def _force(section: Section) -> list[ReportFigure]:
     fig = _new(9.0, 4.2)
     ax = fig.subplots()
     t = section.table("force_by_terrain_rock")
-    _grouped_bars(ax, t, "terrain", "rock", "mean_f_max_n", "std_f_max_n", "n_runs", "peak push force f_max (N)")
+    _grouped_bars(
+        ax, t, "terrain", "rock", "mean_f_max_n", "std_f_max_n", "n_runs", "peak push force f_max (N)"
+    )
     delta = section.facts.get("delta_n")
     if isinstance(delta, int | float):
-        ax.axhline(float(delta), color="black", linestyle="--", linewidth=1.2,
-                   label=f"force limit δ = {float(delta):g} N")
+        ax.axhline(
+            float(delta),
+            color="black",
+            linestyle="--",
+            linewidth=1.2,
+            label=f"force limit δ = {float(delta):g} N",
+        )
         handles, labels = ax.get_legend_handles_labels()
         ax.legend(handles, labels, title="rock", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_xlabel("terrain (label)")
@@ -140,21 +186,46 @@ def _dependency(section: Section) -> list[ReportFigure]:
     target = (0.85, 0.5)
     for name, c, yy in zip(names, coef, ys, strict=True):
         w = 0.5 + 6.0 * abs(c) / biggest if math.isfinite(c) else 0.5
-        ax2.plot([0.22, target[0] - 0.05], [yy, target[1]], color=POSITIVE if c >= 0 else NEGATIVE,
-                 linewidth=w, alpha=0.85, solid_capstyle="round")
+        ax2.plot(
+            [0.22, target[0] - 0.05],
+            [yy, target[1]],
+            color=POSITIVE if c >= 0 else NEGATIVE,
+            linewidth=w,
+            alpha=0.85,
+            solid_capstyle="round",
+        )
         ax2.text(0.2, yy, f"{name} ({c:+.2f})", ha="right", va="center", fontsize=9)
-    ax2.text(target[0], target[1], "predicted\nf_max (N)", ha="left", va="center", fontsize=10,
-             bbox={"boxstyle": "round", "facecolor": "#EEEEEE", "edgecolor": "black"})
+    ax2.text(
+        target[0],
+        target[1],
+        "predicted\nf_max (N)",
+        ha="left",
+        va="center",
+        fontsize=10,
+        bbox={"boxstyle": "round", "facecolor": "#EEEEEE", "edgecolor": "black"},
+    )
     ax2.set_xlim(-0.25, 1.1)
     ax2.set_ylim(-0.08, 1.08)
     ax2.set_title("Dependency graph: edge width |coefficient|, colour sign (blue +, vermillion −)")
-    return [ReportFigure("coefficients", "Standardised coefficients with posterior std", fig1),
-            ReportFigure("dependency_graph", "Features → predicted force", fig2)]
+    return [
+        ReportFigure("coefficients", "Standardised coefficients with posterior std", fig1),
+        ReportFigure("dependency_graph", "Features → predicted force", fig2),
+    ]
 
 
-def _running(section: Section, table: str, key: str, value: str, mean: str, std: str, ylabel: str,
-             order: Sequence[Any] | None, expected: tuple[float, str] | None, name: str, title: str
-             ) -> list[ReportFigure]:
+def _running(
+    section: Section,
+    table: str,
+    key: str,
+    value: str,
+    mean: str,
+    std: str,
+    ylabel: str,
+    order: Sequence[Any] | None,
+    expected: tuple[float, str] | None,
+    name: str,
+    title: str,
+) -> list[ReportFigure]:
     t = section.table(table)
     groups = list(order) if order is not None else [g[0] for g in _groups(t, key)]
     fig = _new(9.0, 4.2)
@@ -164,13 +235,15 @@ def _running(section: Section, table: str, key: str, value: str, mean: str, std:
         rows = [r for r in recs if r[key] == g]
         if not rows:
             continue
-        k = np.array([float(r["k"]) for r in rows])  # type: ignore[arg-type]
-        m = np.array([math.nan if r[mean] is None else float(r[mean]) for r in rows])  # type: ignore[arg-type]
-        s = np.array([math.nan if r[std] is None else float(r[std]) for r in rows])  # type: ignore[arg-type]
-        v = np.array([math.nan if r[value] is None else float(r[value]) for r in rows])  # type: ignore[arg-type]
+        k = np.array([_f(r["k"]) for r in rows])
+        m = np.array([_f(r[mean]) for r in rows])
+        s = np.array([_f(r[std]) for r in rows])
+        v = np.array([_f(r[value]) for r in rows])
         ax.plot(k, v, ".", color=colour(i), alpha=0.25, markersize=3)
         ax.plot(k, m, color=colour(i), label=f"{_label(g)} (n={len(rows)} frames)")
-        ax.fill_between(k, m - np.nan_to_num(s), m + np.nan_to_num(s), color=colour(i), alpha=0.2, linewidth=0)
+        ax.fill_between(
+            k, m - np.nan_to_num(s), m + np.nan_to_num(s), color=colour(i), alpha=0.2, linewidth=0
+        )
     if expected is not None:
         ax.axhline(expected[0], color="black", linestyle="--", linewidth=1.0, label=expected[1])
     ax.set_xlabel("frame number within the group (frames in run order)")
@@ -181,16 +254,36 @@ def _running(section: Section, table: str, key: str, value: str, mean: str, std:
 
 
 def _slope(section: Section) -> list[ReportFigure]:
-    return _running(section, "theta_running", "terrain", "theta_rad", "running_mean_rad", "running_std_rad",
-                    "surface angle θ (rad)", None, (math.pi / 2, "flat ground: π/2"), "theta_by_terrain",
-                    "Running mean ± std of θ by terrain")
+    return _running(
+        section,
+        "theta_running",
+        "terrain",
+        "theta_rad",
+        "running_mean_rad",
+        "running_std_rad",
+        "surface angle θ (rad)",
+        None,
+        (math.pi / 2, "flat ground: π/2"),
+        "theta_by_terrain",
+        "Running mean ± std of θ by terrain",
+    )
 
 
 def _volume(section: Section) -> list[ReportFigure]:
     summary = section.table("volume_summary")
-    return _running(section, "volume_running", "rock", "volume_m3", "running_mean_m3", "running_std_m3",
-                    "estimated volume V (m³)", summary.column("rock"), None, "volume_by_rock",
-                    "Running mean ± std of V by rock")
+    return _running(
+        section,
+        "volume_running",
+        "rock",
+        "volume_m3",
+        "running_mean_m3",
+        "running_std_m3",
+        "estimated volume V (m³)",
+        summary.column("rock"),
+        None,
+        "volume_by_rock",
+        "Running mean ± std of V by rock",
+    )
 
 
 def _grid(n: int) -> tuple[int, int]:
@@ -211,13 +304,13 @@ def _traces(section: Section) -> list[ReportFigure]:
         rr = [r for r in recs if r["run_id"] == run]
         ax.plot([r["t_s"] for r in rr], [r["force_n"] for r in rr], color=colour(0), linewidth=1.0)
         for e in (e for e in events if e["run_id"] == run):
-            ax.axvspan(float(e["onset_s"]), float(e["end_s"]), color=colour(1), alpha=0.2)  # type: ignore[arg-type]
-            ax.axvline(float(e["onset_s"]), color=colour(2), linestyle="--", linewidth=1.0)  # type: ignore[arg-type]
+            ax.axvspan(_f(e["onset_s"]), _f(e["end_s"]), color=colour(1), alpha=0.2)
+            ax.axvline(_f(e["onset_s"]), color=colour(2), linestyle="--", linewidth=1.0)
             ax.plot([e["peak_s"]], [e["peak_force_n"]], "v", color=colour(5), markersize=6)
         ax.set_title(str(run)[:12], fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("|F| (N)")
-    for ax in axes[len(runs):]:
+    for ax in axes[len(runs) :]:
         ax.set_axis_off()
     fig.suptitle("Force magnitude per run: window shaded, onset dashed, peak ▼")
     return [ReportFigure("force_traces", "Force traces with push events", fig)]
@@ -229,16 +322,26 @@ def _quality(section: Section) -> list[ReportFigure]:
     conf = section.table("confusion").records()
     cal = section.table("calibration").records()
     splits = [str(g[0]) for g in _groups(section.table("predictions"), "split")]
-    delta = float(section.facts.get("delta_n") or 20.0)  # type: ignore[arg-type]
+    delta = _f(section.facts.get("delta_n") or 20.0)
     for split in splits:
         rows = [r for r in pred if r["split"] == split]
-        y = np.array([float(r["f_max_n"]) for r in rows])  # type: ignore[arg-type]
-        m = np.array([float(r["f_pred_n"]) for r in rows])  # type: ignore[arg-type]
-        s = np.array([float(r["f_std_n"]) for r in rows])  # type: ignore[arg-type]
+        y = np.array([_f(r["f_max_n"]) for r in rows])
+        m = np.array([_f(r["f_pred_n"]) for r in rows])
+        s = np.array([_f(r["f_std_n"]) for r in rows])
         fig = _new(9.0, 7.0)
         (a1, a2), (a3, a4) = fig.subplots(2, 2)
-        a1.errorbar(y, m, yerr=1.96 * s, fmt="o", markersize=3, color=colour(0), ecolor=colour(4),
-                    elinewidth=0.8, alpha=0.8, label="prediction ± 95 % interval")
+        a1.errorbar(
+            y,
+            m,
+            yerr=1.96 * s,
+            fmt="o",
+            markersize=3,
+            color=colour(0),
+            ecolor=colour(4),
+            elinewidth=0.8,
+            alpha=0.8,
+            label="prediction ± 95 % interval",
+        )
         lo, hi = float(np.nanmin(np.r_[y, m])), float(np.nanmax(np.r_[y, m]))
         a1.plot([lo, hi], [lo, hi], color="black", linewidth=0.8, label="y = x")
         a1.axvline(delta, color="black", linestyle="--", linewidth=0.8)
@@ -256,13 +359,20 @@ def _quality(section: Section) -> list[ReportFigure]:
         mat = np.zeros((2, 2))
         for r in conf:
             if r["split"] == split:
-                mat[labels.index(str(r["actual"])), labels.index(str(r["predicted"]))] = float(r["n"])  # type: ignore[arg-type]
+                mat[labels.index(str(r["actual"])), labels.index(str(r["predicted"]))] = _f(r["n"])
         a3.imshow(mat, cmap="Blues")
         a3.grid(visible=False)
         for i in range(2):
             for j in range(2):
-                a3.text(j, i, f"{int(mat[i, j])}", ha="center", va="center",
-                        color="white" if mat[i, j] > mat.max() / 2 else "black", fontsize=11)
+                a3.text(
+                    j,
+                    i,
+                    f"{int(mat[i, j])}",
+                    ha="center",
+                    va="center",
+                    color="white" if mat[i, j] > mat.max() / 2 else "black",
+                    fontsize=11,
+                )
         a3.set_xticks([0, 1], ["pushable", "not pushable"])
         a3.set_yticks([0, 1], ["pushable", "not pushable"])
         a3.set_xlabel("predicted (frames)")
@@ -270,8 +380,13 @@ def _quality(section: Section) -> list[ReportFigure]:
         a3.set_title("Confusion matrix at δ")
         crow = [r for r in cal if r["split"] == split and r["n"]]
         a4.plot([0, 1], [0, 1], color="black", linewidth=0.8, label="perfect calibration")
-        a4.plot([r["mean_p"] for r in crow], [r["observed_pushable"] for r in crow], "o-", color=colour(5),
-                label="binned frames")
+        a4.plot(
+            [r["mean_p"] for r in crow],
+            [r["observed_pushable"] for r in crow],
+            "o-",
+            color=colour(5),
+            label="binned frames",
+        )
         a4.set_xlim(0, 1)
         a4.set_ylim(0, 1)
         a4.set_xlabel("predicted P(pushable) (probability)")
@@ -287,8 +402,10 @@ def _vpp(section: Section) -> list[ReportFigure]:
     counts = section.table("vpp_counts")
     fig = _new(9.0, 4.0)
     ax1, ax2 = fig.subplots(1, 2, width_ratios=(2.0, 1.0))
-    groups = [f"{_label(t)}\n{_label(r)}" for t, r in zip(counts.column("terrain"), counts.column("rock"),
-                                                          strict=True)]
+    groups = [
+        f"{_label(t)}\n{_label(r)}"
+        for t, r in zip(counts.column("terrain"), counts.column("rock"), strict=True)
+    ]
     bottom = np.zeros(len(groups))
     for i, cls in enumerate(("S", "P", "O")):
         vals = np.array(counts.floats(cls))
@@ -305,13 +422,21 @@ def _vpp(section: Section) -> list[ReportFigure]:
     mat = np.zeros((3, 2))
     for r in agree:
         if r["vpp_class"] in classes and r["force_decision"] in decisions:
-            mat[classes.index(str(r["vpp_class"])), decisions.index(str(r["force_decision"]))] = float(r["n_frames"])  # type: ignore[arg-type]
+            mat[classes.index(str(r["vpp_class"])), decisions.index(str(r["force_decision"]))] = _f(
+                r["n_frames"]
+            )
     ax2.imshow(mat, cmap="Blues", aspect="auto")
     ax2.grid(visible=False)
     for i in range(3):
         for j in range(2):
-            ax2.text(j, i, f"{int(mat[i, j])}", ha="center", va="center",
-                     color="white" if mat[i, j] > mat.max() / 2 else "black")
+            ax2.text(
+                j,
+                i,
+                f"{int(mat[i, j])}",
+                ha="center",
+                va="center",
+                color="white" if mat[i, j] > mat.max() / 2 else "black",
+            )
     ax2.set_xticks([0, 1], ["pushable", "not pushable"])
     ax2.set_yticks([0, 1, 2], list(classes))
     ax2.set_xlabel("force decision (f_max vs δ)")
@@ -337,15 +462,22 @@ def _replay(section: Section) -> list[ReportFigure]:
         ax.set_ylabel("push force (N)")
     if runs:
         axes[0].legend(fontsize=7)
-    for ax in axes[len(runs):]:
+    for ax in axes[len(runs) :]:
         ax.set_axis_off()
     fig.suptitle("Replay: logged vs simulated push-axis force")
     return [ReportFigure("replay_traces", "Simulated vs logged force", fig)]
 
 
 _FIGURES: Final[Mapping[str, Callable[[Section], list[ReportFigure]]]] = {
-    "campaign": _campaign, "force": _force, "dependency": _dependency, "slope": _slope, "volume": _volume,
-    "traces": _traces, "quality": _quality, "vpp": _vpp, "replay": _replay,
+    "campaign": _campaign,
+    "force": _force,
+    "dependency": _dependency,
+    "slope": _slope,
+    "volume": _volume,
+    "traces": _traces,
+    "quality": _quality,
+    "vpp": _vpp,
+    "replay": _replay,
 }
 
 

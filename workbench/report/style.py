@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Final
+from typing import Any, Final
 
 __all__ = ["NEGATIVE", "OKABE_ITO", "POSITIVE", "RC_PARAMS", "colour", "report_style"]
 
@@ -25,7 +25,7 @@ POSITIVE: Final = "#0072B2"
 NEGATIVE: Final = "#D55E00"
 """Colour of a negative coefficient (vermillion)."""
 
-RC_PARAMS: Final[dict[str, object]] = {
+RC_PARAMS: Final[dict[str, Any]] = {
     "font.size": 10.0,
     "axes.titlesize": 11.0,
     "axes.labelsize": 10.0,
@@ -60,7 +60,7 @@ def report_style() -> Iterator[None]:
     import matplotlib as mpl
     from cycler import cycler
 
-    params = dict(RC_PARAMS)
+    params: Any = dict(RC_PARAMS)
     params["axes.prop_cycle"] = cycler(color=list(OKABE_ITO))
     with mpl.rc_context(params):
         yield

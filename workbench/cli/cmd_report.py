@@ -1,0 +1,67 @@
+"""``workbench report``: render the campaign report (HTML and/or PDF, figures, CSVs) of a store.
+
+Parameters -> :class:`~workbench.app.report.ReportConfig` -> :func:`~workbench.app.report.make_report`;
+matplotlib, DuckDB and the analysis layer are imported inside the command.
+"""
+
+from __future__ import annotations
+
+import enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from workbench.cli.common import DEFAULT_STORE, EXIT_OK, StoreOpt
+
+__all__ = ["register"]
+
+
+class FormatChoice(enum.StrEnum):
+    """Output formats of ``workbench report``."""
+
+    html = "html"
+    pdf = "pdf"
+    both = "both"
+
+
+def report(
+    store: StoreOpt = DEFAULT_STORE,
+    model: Annotated[Path | None, typer.Option("--model", help="Model file for the model sections.")] = None,
+    fmt: Annotated[FormatChoice, typer.Option("--format", help="Output format.")] = FormatChoice.both,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output folder [default: reports/<store name>/].")
+    ] = None,
+    runs: Annotated[
+        list[str] | None, typer.Option("--runs", help="Run ids (repeatable or comma-separated).")
+    ] = None,
+    where: Annotated[
+        str | None,
+        typer.Option("--where", help="SQL condition on runs r and labels l, e.g. \"l.terrain = 'flat'\"."),
+    ] = None,
+    max_traces: Annotated[int, typer.Option("--max-traces", help="Runs in the force-trace grids.")] = 12,
+) -> int:
+    """Render the report: campaign summary, force, model, perception, traces, VPP and replay sections."""
+    from workbench.app.report import ReportConfig, make_report
+
+    ids = tuple(r for item in runs or [] for r in item.split(",") if r)
+    config = ReportConfig(run_ids=ids, where=where, max_traces=max_traces)
+    result = make_report(store, out, model_path=model, fmt=fmt.value, config=config)
+    missing = [s for s in result.context.sections if s.missing]
+    typer.echo(
+        f"Report of {result.context.n_runs} runs, {result.context.n_frames} frames in "
+        f"{result.seconds:.1f} s: {len(result.files.figures) // 2} figures, "
+        f"{len(result.files.data)} CSV "
+        f"files, {len(missing)} section(s) without data"
+    )
+    for s in missing:
+        typer.echo(f"  {s.number}. {s.title}: {s.missing}")
+    if result.files.pdf is not None:
+        typer.echo(f"PDF: {result.files.pdf} ({result.files.n_pages} pages)")
+    typer.echo(f"Open: {result.files.main}")
+    return EXIT_OK
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``report`` to ``app``."""
+    app.command("report")(report)

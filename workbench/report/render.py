@@ -1,0 +1,307 @@
+"""Render a :class:`ReportContext`: figure files, CSV files, one self-contained HTML file and a PDF.
+
+Layout of ``out``::
+
+    report.html            figures inline as SVG, no external URL
+    report.pdf             one page per figure or missing section (vector), numbered
+    figures/<name>.svg     every figure, also as .png
+    data/<section>__<table>.csv   the numbers behind every figure and table
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Final, Literal
+
+from workbench.core.errors import ReportError
+from workbench.report.context import DataTable, ReportContext, Section
+from workbench.report.figures import ReportFigure, section_figures
+from workbench.report.style import report_style
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+__all__ = ["FORMATS", "ReportFiles", "ReportFormat", "render_report"]
+
+ReportFormat = Literal["html", "pdf", "both"]
+FORMATS: Final[tuple[str, ...]] = ("html", "pdf", "both")
+_HTML_ROWS: Final = 40  # tables longer than this are shown in part (the CSV holds all rows)
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`render_report` wrote."""
+
+    out_dir: Path
+    html: Path | None
+    pdf: Path | None
+    figures: tuple[Path, ...]
+    data: tuple[Path, ...]
+    n_pages: int
+
+    @property
+    def main(self) -> Path:
+        """The file to open: the HTML when written, else the PDF."""
+        main = self.html or self.pdf
+        if main is None:  # pragma: no cover - render_report always writes one
+            raise ReportError("the report wrote neither HTML nor PDF")
+        return main
+
+
+def _svg_text(fig: ReportFigure) -> str:
+    buf = io.StringIO()
+    fig.figure.savefig(buf, format="svg", metadata={"Date": None})
+    # the RDF metadata block only names namespaces (dc, cc): drop it, so no URL but w3.org's remains
+    text = re.sub(r"<metadata>.*?</metadata>\s*", "", buf.getvalue(), flags=re.DOTALL)
+    start = text.find("<svg")
+    svg = text[start:] if start >= 0 else text
+    # a fixed size in pt scales badly in a page: keep the aspect ratio, let CSS set the width
+    return re.sub(r'<svg([^>]*?)\swidth="[^"]*"\sheight="[^"]*"', r'<svg\1 class="figure"', svg, count=1)
+
+
+def _cell_html(v: object) -> str:
+    from html import escape
+
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return escape(str(v))
+
+
+def _table_html(table: DataTable, csv_name: str) -> str:
+    from html import escape
+
+    head = "".join(f"<th>{escape(c)}</th>" for c in table.columns)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{_cell_html(v)}</td>" for v in row) + "</tr>"
+        for row in table.rows[:_HTML_ROWS]
+    )
+    more = (
+        f'<p class="more">{table.n_rows - _HTML_ROWS} more rows in data/{escape(csv_name)}</p>'
+        if table.n_rows > _HTML_ROWS
+        else ""
+    )
+    return (
+        f"<details><summary>Table {escape(table.name)} ({table.n_rows} rows; data/{escape(csv_name)})"
+        f"</summary><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{more}</details>"
+    )
+
+
+_TEMPLATE: Final = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>{{ ctx.title }}</title>
+<style>
+body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif; font-size: 16px;
+       line-height: 1.5; color: #111; max-width: 1000px; margin: 0 auto; padding: 1rem 1.5rem; }
+h1 { font-size: 1.7rem; } h2 { font-size: 1.3rem; border-bottom: 1px solid #ccc; margin-top: 2.2rem; }
+.caption { color: #333; } .missing { background: #FFF4E0; border-left: 4px solid #E69F00; padding: .5rem
+        1rem; }
+figure { margin: 1rem 0; } svg.figure { width: 100%; height: auto; display: block; }
+figcaption { font-size: .9rem; color: #444; }
+table { border-collapse: collapse; font-size: .85rem; margin: .5rem 0; }
+th, td { border: 1px solid #ddd; padding: 2px 6px; text-align: right; } th { background: #f3f3f3; }
+nav ol { columns: 2; } .meta { color: #555; font-size: .9rem; }
+</style></head>
+<body>
+<h1>{{ ctx.title }}</h1>
+<p class="meta">Store <b>{{ ctx.store_name }}</b> · {{ ctx.selection }} · {{ ctx.n_runs }} runs,
+{{ ctx.n_frames }} frames · force limit δ = {{ "%g"|format(ctx.delta_n) }} N · generated
+{{ ctx.generated }}</p>
+{% if ctx.provenance %}<p class="meta">{% for k, v in ctx.provenance.items() %}{{ k }}: {{ v }}
+{% if not loop.last %} · {% endif %}{% endfor %}</p>{% endif %}
+<nav><ol>{% for s in sections %}<li><a href="#{{ s.section.key }}">{{ s.section.title }}</a></li>
+{% endfor %}</ol></nav>
+{% for s in sections %}
+<section id="{{ s.section.key }}">
+<h2>{{ s.section.number }}. {{ s.section.title }}</h2>
+<p class="caption">{{ s.section.caption }}</p>
+{% if s.section.missing %}<p class="missing">{{ s.section.missing }}</p>{% endif %}
+{% for n in s.section.notes %}<p class="caption">{{ n }}</p>{% endfor %}
+{% for f in s.figures %}<figure id="fig-{{ f.name }}">{{ f.svg|safe }}<figcaption>Figure {{ f.number }}:
+        {{ f.title }}
+(figures/{{ f.name }}.svg)</figcaption></figure>{% endfor %}
+{% for t in s.tables %}{{ t|safe }}{% endfor %}
+</section>
+{% endfor %}
+</body></html>
+"""
+
+
+@dataclass(frozen=True)
+class _HtmlFigure:
+    name: str
+    title: str
+    number: int
+    svg: str
+
+
+@dataclass(frozen=True)
+class _HtmlSection:
+    section: Section
+    figures: tuple[_HtmlFigure, ...]
+    tables: tuple[str, ...]
+
+
+def _csv_name(section: Section, table: DataTable) -> str:
+    return f"{section.key}__{table.name}.csv"
+
+
+def _text_page(title: str, lines: Sequence[str]) -> Figure:
+    import textwrap
+
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.27, 11.69))
+    y = 0.94
+    fig.text(0.08, y, title, fontsize=16, weight="bold", va="top")
+    y -= 0.05
+    for line in lines:
+        for part in textwrap.wrap(line, 95) or [""]:
+            fig.text(0.08, y, part, fontsize=10, va="top")
+            y -= 0.022
+        y -= 0.01
+        if y < 0.06:
+            break
+    return fig
+
+
+def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both") -> ReportFiles:
+    """Write the report of ``ctx`` under ``out_dir`` (created): figures, CSVs and the format(s) asked."""
+    if fmt not in FORMATS:
+        raise ReportError(f"report format must be one of {', '.join(FORMATS)}; got {fmt!r}")
+    out_dir = Path(out_dir)
+    fig_dir, data_dir = out_dir / "figures", out_dir / "data"
+    try:
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ReportError(f"cannot create the report folder {out_dir} ({err.strerror})") from err
+    data_files: list[Path] = []
+    fig_files: list[Path] = []
+    html_sections: list[_HtmlSection] = []
+    pdf_pages: list[tuple[Section, ReportFigure | None]] = []
+    number = 0
+    with report_style():
+        for section in ctx.sections:
+            tables_html = []
+            for table in section.tables:
+                path = data_dir / _csv_name(section, table)
+                path.write_text(table.to_csv(), encoding="utf-8")
+                data_files.append(path)
+                tables_html.append(_table_html(table, path.name))
+            try:
+                figures = section_figures(section)
+            except (ValueError, KeyError, TypeError) as err:  # a rendering bug must not lose the report
+                raise ReportError(f"cannot draw the figures of section {section.key!r} ({err})") from err
+            html_figs = []
+            pdf_pages.append((section, None))
+            for fig in figures:
+                number += 1
+                svg = fig_dir / f"{fig.name}.svg"
+                png = fig_dir / f"{fig.name}.png"
+                text = _svg_text(fig)
+                svg.write_text(text, encoding="utf-8")
+                fig.figure.savefig(png, format="png", metadata={"Software": "workbench report"})
+                fig_files += [svg, png]
+                html_figs.append(_HtmlFigure(fig.name, fig.title, number, text))
+                pdf_pages.append((section, fig))
+            html_sections.append(_HtmlSection(section, tuple(html_figs), tuple(tables_html)))
+        html_path = _write_html(ctx, html_sections, out_dir) if fmt in ("html", "both") else None
+        pdf_path, n_pages = _write_pdf(ctx, pdf_pages, out_dir) if fmt in ("pdf", "both") else (None, 0)
+    return ReportFiles(out_dir, html_path, pdf_path, tuple(fig_files), tuple(data_files), n_pages)
+
+
+def _write_html(ctx: ReportContext, sections: list[_HtmlSection], out_dir: Path) -> Path:
+    import jinja2
+
+    env = jinja2.Environment(autoescape=True, undefined=jinja2.StrictUndefined)
+    text = env.from_string(_TEMPLATE).render(ctx=ctx, sections=sections)
+    path = out_dir / "report.html"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _write_pdf(
+    ctx: ReportContext, pages: list[tuple[Section, ReportFigure | None]], out_dir: Path
+) -> tuple[Path, int]:
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    path = out_dir / "report.pdf"
+    cover = [
+        f"Store: {ctx.store_name}",
+        f"Selection: {ctx.selection}",
+        f"{ctx.n_runs} runs, {ctx.n_frames} frames; force limit delta = {ctx.delta_n:g} N",
+        f"Generated: {ctx.generated}",
+    ]
+    cover += [f"{k}: {v}" for k, v in ctx.provenance.items()]
+    cover += [""] + [
+        f"{s.number}. {s.title}" + (f" - {s.missing}" if s.missing else "") for s in ctx.sections
+    ]
+    n = 0
+    with PdfPages(path, metadata={"Title": ctx.title, "Creator": "workbench report"}) as pdf:
+        total = 1 + len(pages)
+
+        def save(fig: Figure) -> None:
+            nonlocal n
+            n += 1
+            mark = fig.text(
+                0.5,
+                0.005,
+                f"page {n} of {total}",
+                ha="center",
+                va="bottom",
+                fontsize=8,
+                color="#444444",
+            )
+            pdf.savefig(fig)
+            mark.remove()
+
+        save(_text_page(ctx.title, cover))
+        for section, fig in pages:
+            if fig is None:
+                save(_text_page(f"{section.number}. {section.title}", _section_lines(section)))
+                continue
+            f = fig.figure
+            head = f.text(
+                0.01,
+                0.995,
+                f"{section.number}. {section.title}",
+                ha="left",
+                va="top",
+                fontsize=9,
+                color="#444444",
+            )
+            save(f)
+            head.remove()
+    return path, n
+
+
+def _section_lines(section: Section) -> list[str]:
+    """The text page of a section: caption, why data is missing, notes, and its small tables."""
+    lines = [section.caption]
+    if section.missing:
+        lines.append(f"Missing: {section.missing}")
+    lines += list(section.notes)
+    for table in section.tables:
+        if table.n_rows > 12 or len(table.columns) > 9:
+            lines.append(f"Table {table.name}: {table.n_rows} rows in data/{_csv_name(section, table)}")
+            continue
+        lines.append(f"Table {table.name} (data/{_csv_name(section, table)}):")
+        lines.append("   " + " | ".join(table.columns))
+        lines += ["   " + " | ".join(_cell_text(v) for v in row) for row in table.rows]
+    return lines
+
+
+def _cell_text(v: object) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
