@@ -257,20 +257,24 @@ _OBSTACLES = TableSchema(
         _topic("the cloud"),
         Column("obstacle", _I32, "0-based index of the obstacle within its frame"),
         Column("is_target", _BOOL, "whether this obstacle is the rock being pushed in this frame"),
-        *_floats("cx cy cz", _F64, "obstacle centre {axis} in the cloud's (rotated) frame", "m"),
-        *_floats("dx dy dz", _F64, "obstacle extent along {axis} (bounding-box size)", "m"),
-        Column("volume_m3", _F64, "obstacle volume", "m^3"),
-        Column("shape_rms", _F64, "RMS residual of the ellipsoid fit to the obstacle's points (NaN when "
-                                  "the fit is degenerate)"),
-        Column("shape_score", _F64, "shape feature derived from the ellipsoid fit (see the features "
-                                    "config)"),
+        *_floats("cx cy cz", _F64, "mean of the obstacle's points, {axis} in the robot frame (x forward, "
+                 "z up)", "m"),
+        *_floats("dx dy dz", _F64, "axis-aligned bounding-box size along {axis} in the robot frame", "m"),
+        Column("volume_m3", _F64, "bounding-box volume dx * dy * dz", "m^3"),
+        Column("shape_rms", _F64, "the study's raw algebraic ellipsoid residual (RMS, depends on scale and "
+                                  "position; NaN when the fit is degenerate)"),
+        Column("shape_score", _F64, "scale- and position-invariant ellipsoid residual (low for ellipsoids, "
+                                    "higher for boxes and angular rocks); the model's shape feature"),
         Column("n_points", _I32, "points in the obstacle's cluster"),
         Column("n_surface", _I32, "ground points around the obstacle used for the surface features"),
-        *_floats("nx ny nz", _F64, "mean unit normal of the surrounding ground, component {axis}", None),
-        Column("theta_rad", _F64, "mean angle between the ground normals and the robot's forward axis "
-                                  "(pi/2 on flat ground)", "rad"),
+        *_floats("nx ny nz", _F64, "unit normal of the surface under the obstacle (plane fit, pointing up), "
+                 "component {axis}", None),
+        Column("theta_rad", _F64, "angle between the horizontal robot-to-obstacle displacement and the "
+                                  "surface normal: pi/2 on flat ground, larger uphill, smaller downhill",
+               "rad"),
         Column("slope_rad", _F64, "inclination of the surrounding ground from horizontal", "rad"),
-        Column("g", _F64, "likelihood score g = delta / (V * E) * (1 - theta / pi) (unitless)"),
+        Column("g", _F64, "VPP score: g = delta / (V * E) * (1 - theta / pi), mapped to (0, 1) by "
+                          "g / (1 + g)"),
         Column("vpp_class", _STR, "VPP class of the obstacle: 'S', 'P' or 'O'"),
         Column("config_hash", _STR, "hash of the feature config the row was computed with"),
     ),
