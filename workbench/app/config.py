@@ -53,7 +53,7 @@ class IngestConfig:
     time_source: TimeSourceChoice = "auto"
     time_sources: dict[str, TimeSourceChoice] = field(default_factory=dict)
     view_voxel_m: float = 0.0
-    view_max_points: int = 4096
+    view_max_points: int = 2048
     batch_rows: int = 20_000
 
     def __post_init__(self) -> None:

@@ -194,9 +194,7 @@ class _RunSink:
         rows["n_valid"].append(cloud.n_valid)
         xyz = cloud.xyz
         if xyz.shape[0]:
-            cols = np.ascontiguousarray(xyz.T)  # row reductions are ~8x faster than axis-0 ones
-            lo = cols.min(axis=1)
-            hi = cols.max(axis=1)
+            lo, hi = _bounds(xyz)
             bounds: list[float | None] = [float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]),
                                           float(lo[2]), float(hi[2])]
             # The viewing copy must stay cheap: thin to the cap first, then merge points per voxel.
@@ -308,6 +306,23 @@ class _RunSink:
         self.flush_clouds()
         self._flush("tf", self.tf_rows)
         self._flush("poses", self.pose_rows)
+
+
+def _bounds(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-axis min and max of (N, 3) points. Reducing 64 points per row (192 columns) at once keeps
+    numpy's inner loop contiguous: faster than axis-0 reductions of the (N, 3) array or a transpose."""
+    n = xyz.shape[0]
+    k = n - n % 64
+    lo = np.full(3, np.inf, dtype=xyz.dtype)
+    hi = np.full(3, -np.inf, dtype=xyz.dtype)
+    if k:
+        wide = xyz[:k].reshape(-1, 192)
+        lo = wide.min(axis=0).reshape(64, 3).min(axis=0)
+        hi = wide.max(axis=0).reshape(64, 3).max(axis=0)
+    if k < n:
+        lo = np.minimum(lo, xyz[k:].min(axis=0))
+        hi = np.maximum(hi, xyz[k:].max(axis=0))
+    return lo, hi
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
