@@ -21,7 +21,7 @@ test: lint
 	$(VENV)/bin/pytest
 
 bench: $(STAMP)
-	$(VENV)/bin/python bench/run_all.py
+	for b in bench/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) workbench-store .pytest_cache .mypy_cache .ruff_cache
