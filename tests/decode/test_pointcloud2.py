@@ -424,3 +424,30 @@ def test_truck_mcap_clouds_decode_in_full(
     clouds = [decode_pointcloud2(m, types) for m in messages]
     assert sorted(c.n_points for c in clouds) == [35200, 80256, 80256]
     assert all(c.xyz.shape == (c.n_valid, 3) and c.n_valid > 0 for c in clouds)
+
+
+@pytest.mark.parametrize("n", [1, 5, 63, 64, 65, 1000, 4097])
+def test_bounds_equal_numpys_min_and_max_and_show_non_finite_points(n: int) -> None:
+    from workbench.decode import xyz_bounds
+
+    pts = np.random.default_rng(n).normal(0, 3, (n, 3)).astype(np.float32)
+    lo, hi = xyz_bounds(pts)
+    np.testing.assert_array_equal(lo, pts.min(axis=0))
+    np.testing.assert_array_equal(hi, pts.max(axis=0))
+    pts[n // 2, 1] = np.nan
+    assert not np.isfinite(xyz_bounds(pts)[0]).all()
+
+
+def test_the_fast_path_reports_the_bounds_of_the_valid_points_only() -> None:
+    pts = np.random.default_rng(0).normal(0, 1, (500, 4)).astype(np.float32)
+    pts[::7, 0] = np.nan
+    pts[3, 2] = np.inf
+    fields = [PointFieldSpec(n, 4 * i, 7) for i, n in enumerate(("x", "y", "z", "intensity"))]
+    for extra in (False, True):
+        data = memoryview(pts.view(np.uint8).reshape(-1))
+        cloud = pointcloud_from_buffer(fields, data, width=500, height=1, point_step=16, row_step=16 * 500,
+                                       is_bigendian=False, extra_fields=extra)
+        assert cloud.bounds_m is not None
+        np.testing.assert_array_equal(cloud.bounds_m[0], cloud.xyz.min(axis=0))
+        np.testing.assert_array_equal(cloud.bounds_m[1], cloud.xyz.max(axis=0))
+        assert cloud.n_valid == 500 - len(range(0, 500, 7)) - (3 % 7 != 0)

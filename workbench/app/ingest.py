@@ -35,6 +35,7 @@ from workbench.decode import (
     decode_wrench,
     decode_wrench_batch,
     resolve_stamp,
+    xyz_bounds,
 )
 from workbench.features import PushConfig, voxel_downsample
 from workbench.io import Connection, Health, RawMessage, find_bags, open_bag
@@ -194,7 +195,7 @@ class _RunSink:
         rows["n_valid"].append(cloud.n_valid)
         xyz = cloud.xyz
         if xyz.shape[0]:
-            lo, hi = _bounds(xyz)
+            lo, hi = cloud.bounds_m if cloud.bounds_m is not None else xyz_bounds(xyz)
             bounds: list[float | None] = [float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]),
                                           float(lo[2]), float(hi[2])]
             # The viewing copy must stay cheap: thin to the cap first, then merge points per voxel.
@@ -306,23 +307,6 @@ class _RunSink:
         self.flush_clouds()
         self._flush("tf", self.tf_rows)
         self._flush("poses", self.pose_rows)
-
-
-def _bounds(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-axis min and max of (N, 3) points. Reducing 64 points per row (192 columns) at once keeps
-    numpy's inner loop contiguous: faster than axis-0 reductions of the (N, 3) array or a transpose."""
-    n = xyz.shape[0]
-    k = n - n % 64
-    lo = np.full(3, np.inf, dtype=xyz.dtype)
-    hi = np.full(3, -np.inf, dtype=xyz.dtype)
-    if k:
-        wide = xyz[:k].reshape(-1, 192)
-        lo = wide.min(axis=0).reshape(64, 3).min(axis=0)
-        hi = wide.max(axis=0).reshape(64, 3).max(axis=0)
-    if k < n:
-        lo = np.minimum(lo, xyz[k:].min(axis=0))
-        hi = np.maximum(hi, xyz[k:].max(axis=0))
-    return lo, hi
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,

@@ -11,6 +11,7 @@ from workbench.decode.pointcloud2 import (
     decode_pointcloud2,
     pointcloud_from_buffer,
     pointcloud_from_ros,
+    xyz_bounds,
 )
 from workbench.decode.pose import decode_pose, pose_from_ros
 from workbench.decode.records import PointCloud, Pose, TimeSource, Transform, Wrench
@@ -66,4 +67,5 @@ __all__ = [
     "stamp_to_ns",
     "transform_to_matrix",
     "wrench_from_ros",
+    "xyz_bounds",
 ]

@@ -28,6 +28,7 @@ __all__ = [
     "decode_pointcloud2",
     "pointcloud_from_buffer",
     "pointcloud_from_ros",
+    "xyz_bounds",
 ]
 
 POINTCLOUD2: Final = "sensor_msgs/msg/PointCloud2"
@@ -146,12 +147,38 @@ def _as_float32(col: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
 _NATIVE_F4 = np.dtype(np.float32)
 
 
+Bounds = tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]
+
+
+def xyz_bounds(xyz: npt.NDArray[np.float32]) -> Bounds:
+    """Per-axis (min, max) of contiguous (N, 3) points; NaN or inf show in the result (no warning).
+
+    Reducing 64 points per row (192 columns) at once keeps numpy's inner loop contiguous: faster
+    than axis-0 reductions of the (N, 3) array or a transposed copy.
+    """
+    pts = np.ascontiguousarray(xyz)
+    n = pts.shape[0]
+    k = n - n % 64
+    lo = np.full(3, np.inf, dtype=pts.dtype)
+    hi = np.full(3, -np.inf, dtype=pts.dtype)
+    if k:
+        wide = pts[:k].reshape(-1, 192)
+        lo = wide.min(axis=0).reshape(64, 3).min(axis=0)
+        hi = wide.max(axis=0).reshape(64, 3).max(axis=0)
+    if k < n:
+        lo = np.minimum(lo, pts[k:].min(axis=0))
+        hi = np.maximum(hi, pts[k:].max(axis=0))
+    return lo, hi
+
+
 def _packed_xyz(layout: dict[str, _Field], buf: npt.NDArray[np.uint8], n: int, point_step: int,
-                contiguous_rows: bool) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_] | None] | None:
+                contiguous_rows: bool
+                ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_] | None, Bounds | None] | None:
     """Fast path for the common layout: x, y, z native float32 next to each other in each point.
 
-    One strided copy of the three columns, one finiteness test over the copy; ``None`` when the
-    layout is anything else (the general path handles it).
+    One copy of the three columns, then the bounds; finite bounds prove every point finite, so the
+    finiteness test runs only when some point is NaN or inf. ``None`` when the layout is anything
+    else (the general path handles it).
     """
     x, y, z = layout["x"], layout["y"], layout["z"]
     if not (contiguous_rows and n > 0 and buf.size >= n * point_step
@@ -164,12 +191,14 @@ def _packed_xyz(layout: dict[str, _Field], buf: npt.NDArray[np.uint8], n: int, p
     triple = np.dtype({"names": ["p"], "formats": ["V12"], "offsets": [x.offset], "itemsize": point_step})
     raw = np.ndarray(shape=(n,), dtype=triple, buffer=buf)["p"].copy()
     xyz = raw.view(np.float32).reshape(n, 3)
+    lo, hi = xyz_bounds(xyz)
+    if np.isfinite(lo).all() and np.isfinite(hi).all():
+        return xyz, None, (lo, hi)
     finite = np.isfinite(xyz)
-    if finite.all():
-        return xyz, None
     # Column ANDs and compaction of the 12-byte items: ~8x faster than all(axis=1) and row indexing.
     valid: npt.NDArray[np.bool_] = finite[:, 0] & finite[:, 1] & finite[:, 2]
-    return raw[valid].view(np.float32).reshape(-1, 3), valid
+    kept = raw[valid].view(np.float32).reshape(-1, 3)
+    return kept, valid, (xyz_bounds(kept) if kept.shape[0] else None)
 
 
 def pointcloud_from_buffer(
@@ -244,9 +273,10 @@ def pointcloud_from_buffer(
         return col.reshape(-1)  # a view for 1-D records, a copy for padded rows
 
     mask: npt.NDArray[np.bool_] | None
+    bounds: Bounds | None = None
     fast = _packed_xyz(layout, buf, n, point_step, height == 1 or row_step == row_bytes)
     if fast is not None:
-        xyz, mask = fast
+        xyz, mask, bounds = fast
         n_valid = xyz.shape[0]
     else:
         # Validity is judged in float32: a float64 beyond float32 range is no usable point either.
@@ -262,7 +292,7 @@ def pointcloud_from_buffer(
 
     out: dict[str, npt.NDArray[np.generic]] = {}
     if not extra_fields:
-        return PointCloud(int(header_stamp_ns), frame_id, width, height, xyz, n, out)
+        return PointCloud(int(header_stamp_ns), frame_id, width, height, xyz, n, out, bounds)
 
     def take(col: npt.NDArray[Any], dtype: npt.DTypeLike) -> npt.NDArray[Any]:
         with np.errstate(over="ignore"):  # e.g. a float64 intensity beyond float32 range -> inf
@@ -295,6 +325,7 @@ def pointcloud_from_buffer(
         col = rec[name].reshape((n, f.count)) if f.count > 1 else rec[name].reshape(-1)
         out[name] = take(col, f.dtype.newbyteorder("="))
     return PointCloud(
+        bounds_m=bounds,
         header_stamp_ns=int(header_stamp_ns),
         frame_id=frame_id,
         width=width,

@@ -31,6 +31,8 @@ class PointCloud:
     xyz: npt.NDArray[np.float32]
     n_points: int
     fields: dict[str, npt.NDArray[np.generic]] = field(default_factory=dict)
+    bounds_m: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]] | None = None
+    """Per-axis (min, max) of ``xyz`` when the decoder computed them on the way (else ``None``)."""
 
     @property
     def n_valid(self) -> int:
