@@ -138,6 +138,28 @@ def test_concurrent_writers_lose_no_event_and_chain_previous_values(log: LabelLo
     assert [e.previous for e in events[1:]] == [e.value for e in events[:-1]]
 
 
+def test_threads_creating_a_fresh_label_database_at_once_all_get_their_writes_in(tmp_path: Path) -> None:
+    # The first writers of a new file race to switch it to WAL mode, a lock SQLite's busy handler
+    # does not wait for; this used to lose a whole writer's events now and then (one CI run).
+    lost: list[str] = []
+    for trial in range(60):
+        log = LabelLog(tmp_path / f"fresh{trial}.sqlite")
+
+        def writer(k: int, log: LabelLog = log) -> None:
+            try:
+                log.write([LabelChange(RUN_A, "note", f"t{k}")], author=f"t{k}", source="test")
+            except StoreError as err:
+                lost.append(str(err))
+
+        threads = [threading.Thread(target=writer, args=(k,)) for k in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert len(log.history(RUN_A)) == 4 - len(lost)
+    assert lost == []
+
+
 def test_a_label_database_of_another_version_is_refused_with_a_hint(log: LabelLog) -> None:
     log.write([LabelChange(RUN_A, "note", "x")], author="ana", source="test")
     con = sqlite3.connect(log.path)

@@ -283,7 +283,7 @@ class LabelLog:
                 con = sqlite3.connect(self.path, timeout=_BUSY_TIMEOUT_S, isolation_level=None)
             con.execute(f"PRAGMA busy_timeout = {int(_BUSY_TIMEOUT_S * 1000)}")
             if not self.readonly:
-                con.execute("PRAGMA journal_mode = WAL")
+                _enter_wal(con)
                 con.execute("PRAGMA synchronous = FULL")  # hand-entered labels: survive a power cut
                 con.execute("PRAGMA foreign_keys = ON")
         except sqlite3.DatabaseError as err:
@@ -471,6 +471,26 @@ class LabelLog:
                 written.append(_insert(con, batch_id, change, now[target.field], author, at_ns, target.id))
                 now[target.field] = target.previous
             return WriteResult(batch_id, tuple(written), _versions(con, {run_id}), stale)
+
+
+def _enter_wal(con: sqlite3.Connection) -> None:
+    """Switch the file to WAL mode (persistent), waiting for other connections doing the same.
+
+    Changing the journal mode of a new file takes an exclusive lock that SQLite's busy handler does
+    not wait for, so several processes or threads opening a fresh label database at once can get
+    "database is locked" here; retry until the busy timeout instead of losing the write.
+    """
+    deadline = time.monotonic() + _BUSY_TIMEOUT_S
+    delay = 0.001
+    while True:
+        try:
+            con.execute("PRAGMA journal_mode = WAL")
+            return
+        except sqlite3.OperationalError as err:
+            if ("locked" not in str(err) and "busy" not in str(err)) or time.monotonic() > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(delay * 2, 0.05)
 
 
 def _new_batch(con: sqlite3.Connection, author: str, at_ns: int, source: str, client_key: str | None) -> int:
