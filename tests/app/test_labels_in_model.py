@@ -47,13 +47,16 @@ def test_a_run_labelled_invalid_drops_out_of_the_dataset_and_the_fit(store: Path
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 6 open: with the default 13 features the box dimensions absorb the volume "
-                          "effect (36-run demo: volume -10.5, dx +7.4, theta -2.2 N per std) and f_max "
-                          "saturates at the 20 N arm limit", strict=False)
+@pytest.mark.xfail(reason="issue 6 open: a linear model of f_max, which saturates at the 20 N arm limit, "
+                          "splits rock size between volume and every other size proxy (box dimensions, "
+                          "and the approach distance, since the far side of a rock is hidden from afar): "
+                          "this 18-run campaign gives volume -13.3, dz +9.1, theta -0.2, cx +1.0 N per std",
+                   strict=False)
 def test_on_a_simulated_campaign_volume_and_slope_push_the_force_up_more_than_position(
         store: Path, tmp_path: Path) -> None:
     coefs = fit_model(store, ModelSetup(), tmp_path / "m.pkl").evaluation.as_dict()["coefficients"]
-    volume, slope = coefs["volume_m3"]["coef"], coefs["slope_rad"]["coef"]
+    # slope signed along the approach (uphill positive): theta - pi/2 (slope_rad is the unsigned tilt)
+    volume, slope = coefs["volume_m3"]["coef"], coefs["theta_rad"]["coef"]
     position = max(abs(coefs[c]["coef"]) for c in ("cx", "cy") if c in coefs)
     assert volume > 0
     assert slope > 0

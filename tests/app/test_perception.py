@@ -57,6 +57,9 @@ def test_reingesting_a_run_stored_without_features_adds_them(campaign: list[Path
 @pytest.mark.slow
 def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Path], tmp_path: Path) -> None:
     import json
+    import math
+
+    import numpy as np
 
     ingest(campaign, tmp_path / "s", IngestConfig(), jobs=2, perception=PerceptionConfig())
     store = Store.open(tmp_path / "s")
@@ -69,21 +72,27 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
         truth[name] = json.loads((bag.parent / f"{name}.truth.json").read_text())
     by_terrain: dict[str, list[float]] = {"uphill": [], "flat": [], "downhill": []}
     by_mass: list[tuple[float, float]] = []
+    slopes: list[tuple[float, float]] = []  # (true, perceived) slope along the push, uphill positive
     for row in rows:
         t = truth[Path(row["source_path"]).name.split(".")[0]]
         by_terrain[t["terrain"]].append(row["theta"])
         by_mass.append((t["mass_kg"], row["volume"]))
+        slopes.append((t["slope_rad"], row["theta"] - math.pi / 2))
     assert len(rows) >= 16, "most runs have a target obstacle"
     mean = {k: sum(v) / len(v) for k, v in by_terrain.items()}
     assert mean["uphill"] > mean["flat"] > mean["downhill"]
-    import math
-
     assert abs(mean["flat"] - math.pi / 2) < math.radians(3)
     # volume ranks follow rock size (mass): the heaviest third is larger than the lightest third
     by_mass.sort()
     light = [v for _, v in by_mass[: len(by_mass) // 3]]
     heavy = [v for _, v in by_mass[-len(by_mass) // 3:]]
     assert min(heavy) > max(light)
+    # each run's perceived slope follows the simulator's. On this campaign the robust, growing surface
+    # gives r = 0.999 and at most 0.9 degrees off; the plain plane through the 1.5 times footprint gave
+    # r = 0.93 and up to 10.6 degrees off (small rocks seen from afar have a few dozen surface points)
+    true, seen = np.array(slopes).T
+    assert np.corrcoef(true, seen)[0, 1] > 0.98
+    assert np.max(np.abs(seen - true)) < math.radians(3.0)
 
 
 @pytest.mark.slow

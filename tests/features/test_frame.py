@@ -59,6 +59,20 @@ def test_the_slope_under_the_target_is_within_one_degree_uphill_and_downhill(slo
         assert math.degrees(target.slope_rad) == pytest.approx(abs(slope_deg), abs=1.0), (kind, x)
 
 
+@pytest.mark.parametrize("slope_deg", [-10, 10])
+def test_small_rocks_far_away_still_get_the_slope_within_one_degree(slope_deg: int) -> None:
+    # The three small study rocks 2.2 to 2.9 m away have a few dozen ground points around them, partly
+    # the flat tops of pebble-like rocks: a plain plane through them was off by up to 17 degrees (37 %
+    # of such frames beyond 1 degree); the default refits without outliers and grows the footprint.
+    errors = []
+    for seed in range(3):
+        for x in (2.2, 2.9):
+            for rock in study_rocks("hull", x_m=x, yaw_deg=15.0 * seed, seed=seed)[3:]:
+                scene = make_scene([rock], slope_deg=slope_deg, camera=TEST_CAMERA, seed=seed)
+                errors.append(math.degrees(_target(scene).theta_rad - math.pi / 2) - slope_deg)
+    assert max(abs(e) for e in errors) < 1.0, errors
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_theta_is_larger_uphill_than_flat_than_downhill_and_flat_is_a_right_angle(seed: int) -> None:
     rng = np.random.default_rng(seed)

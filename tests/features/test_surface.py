@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from workbench.features import Box, mean_normal, plane_normal, surface_normal_angles, surface_points
+from workbench.features import (
+    Box,
+    mean_normal,
+    plane_normal,
+    robust_plane_normal,
+    surface_normal_angles,
+    surface_points,
+)
 
 
 def _normal(slope_deg: float, azimuth_deg: float = 0.0) -> np.ndarray:
@@ -66,3 +73,31 @@ def test_the_plane_normal_of_sloped_ground_and_the_mean_of_its_normals_agree() -
 
 def test_without_a_surface_the_angles_are_nan() -> None:
     assert math.isnan(surface_normal_angles(plane_normal(np.zeros((2, 3))), [1.0, 0, 0]).theta_rad)
+
+
+def _plane_points(n: np.ndarray, count: int, half_m: float, rng: np.random.Generator) -> np.ndarray:
+    ab = rng.uniform(-half_m, half_m, size=(count, 2))
+    return np.c_[ab, -(n[0] * ab[:, 0] + n[1] * ab[:, 1]) / n[2] + rng.normal(0, 0.004, count)]
+
+
+def test_the_robust_plane_ignores_a_rock_top_labelled_ground_that_tilts_the_plain_plane() -> None:
+    rng = np.random.default_rng(1)
+    n = _normal(8.0)
+    ground = _plane_points(n, 60, 0.2, rng)
+    top = np.c_[rng.uniform(0.1, 0.2, (15, 2)), np.full(15, 0.12)]  # flat top of a pebble at one edge
+    pts = np.vstack([ground, top])
+    def tilt(m: np.ndarray) -> float:
+        return math.degrees(math.acos(min(1.0, float(m @ n))))
+    assert tilt(plane_normal(pts)) > 10.0
+    assert tilt(robust_plane_normal(pts)) < 1.0
+
+
+def test_the_robust_plane_refuses_too_few_points_and_a_thin_strip() -> None:
+    rng = np.random.default_rng(2)
+    n = _normal(5.0)
+    pts = _plane_points(n, 80, 0.3, rng)
+    assert np.isfinite(robust_plane_normal(pts, min_points=50, min_spread_m=0.02)).all()
+    assert np.isnan(robust_plane_normal(pts[:20], min_points=50)).all()
+    strip = pts.copy()
+    strip[:, 1] *= 0.02  # 1.2 cm wide: the tilt across it is not determined
+    assert np.isnan(robust_plane_normal(strip, min_spread_m=0.02)).all()

@@ -43,6 +43,7 @@ from workbench.features.surface import (
     SurfaceAngles,
     mean_normal,
     plane_normal,
+    robust_plane_normal,
     surface_normal_angles,
     surface_points,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "plane_normal",
     "refine_by_height",
     "rigid_transform",
+    "robust_plane_normal",
     "segment_ground",
     "select_target",
     "smallest_eigenvectors",

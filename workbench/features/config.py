@@ -28,7 +28,7 @@ from workbench.features.surface import ThetaReference
 __all__ = ["PROFILES", "ClusterConfig", "CropConfig", "FeatureConfig", "GroundConfig", "NormalsConfig",
            "ShapeFeature", "SurfaceConfig", "SurfaceNormal", "TargetConfig", "VppConfig"]
 
-SurfaceNormal = Literal["plane", "mean"]
+SurfaceNormal = Literal["robust", "plane", "mean"]
 ShapeFeature = Literal["shape_score", "shape_rms"]
 
 _POS = Interval(float, 0, None, closed="neither")
@@ -117,22 +117,45 @@ class ClusterConfig:
 @dataclass(frozen=True)
 class SurfaceConfig:
     """The surface S_j: ground points in the box footprint scaled by ``scale`` (paper: 1.5) and not
-    below the scaled box's floor. ``normal`` is how its normal is taken: ``"plane"`` (default) the
-    least-squares plane through the surface points, ``"mean"`` the mean of their normals (the paper's
-    wording). The mean is biased: the normals of ground next to a rock straddle the rock and tilt by
-    up to the ground threshold (32 degrees); over the tests' slopes it is off by 4 degrees on average
-    and up to 10, the plane by 0.04 on average and at most 0.25 (100k-point frames).
+    below the scaled box's floor. ``normal`` is how its normal is taken: ``"robust"`` (default) the
+    least-squares plane through the surface points refitted without outliers (points more than
+    ``max(inlier_m, 3 MAD)`` off the plane; see
+    :func:`~workbench.features.surface.robust_plane_normal`), ``"plane"`` the plain least-squares
+    plane, ``"mean"`` the mean of their normals (the paper's wording). The mean is biased: the normals
+    of ground next to a rock straddle the rock and tilt by up to the ground threshold (32 degrees);
+    over the tests' slopes it is off by 4 degrees on average and up to 10, the plane by 0.04 on
+    average and at most 0.25 (100k-point frames).
+
+    Small rocks seen from afar have few ground points in a 1.5 times footprint, and a plane through
+    a handful of noisy points, or through a thin strip along the rock's front edge, tilts anywhere:
+    on the 90-run simulated demo campaign 23 % of target frames were more than 5 degrees off the true
+    slope (error std 13 degrees), nearly all with under 30 surface points. So the footprint grows (by
+    1.25 times a step, up to ``max_scale``) until it holds ``min_points`` points; they must span at
+    least ``min_spread_m`` (standard deviation across their second principal axis), else the frame's
+    ground normal stands in (``n_surface = 0``). ``max_scale = scale`` turns the growth off. Measured
+    on that campaign (frames more than 5 degrees off, error std): no growth 8.7 %, 2.7 degrees; 30
+    points up to 3 times 4.7 %, 2.2; 60 points 2.5 %, 1.5; 100 points up to 4 times (default) 1.1 %,
+    1.1 degrees, and the per-run mean slope correlates with the truth at 0.99 (0.60 before).
     ``theta_reference``: see :func:`~workbench.features.surface.surface_normal_angles`."""
 
     scale: float = 1.5
-    normal: SurfaceNormal = "plane"
+    normal: SurfaceNormal = "robust"
     theta_reference: ThetaReference = "horizontal"
+    min_points: int = 100
+    min_spread_m: float = 0.02
+    max_scale: float = 4.0
+    inlier_m: float = 0.02
 
     def __post_init__(self) -> None:
         validate_dataclass(self, {"scale": Interval(float, 1, None),
-                                  "normal": OneOf(("plane", "mean")),
-                                  "theta_reference": OneOf(("horizontal", "displacement", "forward"))},
+                                  "normal": OneOf(("robust", "plane", "mean")),
+                                  "theta_reference": OneOf(("horizontal", "displacement", "forward")),
+                                  "min_points": Interval(int, 3, None), "min_spread_m": _NONNEG,
+                                  "max_scale": Interval(float, 1, None), "inlier_m": _POS},
                            prefix="surface.")
+        if self.max_scale < self.scale:
+            raise ConfigError(f"'surface.max_scale' ({self.max_scale}) must not be below 'surface.scale' "
+                              f"({self.scale})")
 
 
 @dataclass(frozen=True)
@@ -217,7 +240,8 @@ def _study_code() -> FeatureConfig:
         normals=replace(paper.normals, k=30, radius_m=0.5, method="knn"),
         ground=replace(paper.ground, cos_threshold=0.88, refine=False),
         cluster=ClusterConfig(eps_m=0.15, min_points=15),
-        surface=SurfaceConfig(scale=1.3, normal="mean", theta_reference="forward"),
+        surface=SurfaceConfig(scale=1.3, normal="mean", theta_reference="forward", min_points=3,
+                              min_spread_m=0.0, max_scale=1.3),
         vpp=replace(paper.vpp, delta=0.1, shape_feature="shape_rms", volume_scale=1e4, shape_scale=1e12),
     )
 

@@ -30,6 +30,7 @@ from workbench.features.pointcloud import as_points, crop_points, voxel_downsamp
 from workbench.features.surface import (
     mean_normal,
     plane_normal,
+    robust_plane_normal,
     surface_normal_angles,
     surface_points,
 )
@@ -117,9 +118,33 @@ def _member_centroids(obj: npt.NDArray[np.float64], voxel: npt.NDArray[np.int64]
 
 def _surface_normal(cfg: FeatureConfig, surf_xyz: npt.NDArray[np.float64],
                     surf_normals: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    if cfg.surface.normal == "plane":
+    sc = cfg.surface
+    if len(surf_xyz) < sc.min_points:
+        return np.full(3, np.nan)
+    if sc.normal == "robust":
+        return robust_plane_normal(surf_xyz, min_points=sc.min_points, min_spread_m=sc.min_spread_m,
+                                   inlier_m=sc.inlier_m)
+    if sc.min_spread_m > 0:
+        q = surf_xyz - surf_xyz.mean(axis=0)
+        if float(np.sqrt(max(np.linalg.eigvalsh(q.T @ q / len(q))[1], 0.0))) < sc.min_spread_m:
+            return np.full(3, np.nan)
+    if sc.normal == "plane":
         return plane_normal(surf_xyz)
     return mean_normal(surf_normals)
+
+
+def _surface(cfg: FeatureConfig, ground_xyz: npt.NDArray[np.float64], box: Box
+             ) -> tuple[npt.NDArray[np.int64], float]:
+    """Indices into ``ground_xyz`` of the surface around ``box``: the footprint scaled by
+    ``surface.scale``, grown by 1.25 times a step up to ``surface.max_scale`` while it holds fewer
+    than ``surface.min_points`` points (see :class:`~workbench.features.config.SurfaceConfig`)."""
+    sc = cfg.surface
+    scale = sc.scale
+    while True:
+        idx = np.flatnonzero(surface_points(ground_xyz, box, scale))
+        if len(idx) >= sc.min_points or scale >= sc.max_scale:
+            return idx, scale
+        scale = min(scale * 1.25, sc.max_scale)
 
 
 def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = None, *,
@@ -188,7 +213,8 @@ def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = No
         obj = used[members]
         mean = means[oid]
         ell = fit_ellipsoid(_member_centroids(obj, inverse[members]))
-        surf_idx = ground_idx[surface_points(ground_xyz, box, cfg.surface.scale)]
+        local, _ = _surface(cfg, ground_xyz, box)
+        surf_idx = ground_idx[local]
         n_surface = len(surf_idx)
         normal = _surface_normal(cfg, used[surf_idx], normals[inverse[surf_idx]])
         if n_surface == 0 or not np.isfinite(normal).all():

@@ -21,8 +21,8 @@ from workbench.features.box import Box
 from workbench.features.normals import smallest_eigenvectors
 from workbench.features.pointcloud import as_points
 
-__all__ = ["SurfaceAngles", "ThetaReference", "mean_normal", "plane_normal", "surface_normal_angles",
-           "surface_points"]
+__all__ = ["SurfaceAngles", "ThetaReference", "mean_normal", "plane_normal", "robust_plane_normal",
+           "surface_normal_angles", "surface_points"]
 
 ThetaReference = Literal["horizontal", "displacement", "forward"]
 
@@ -74,6 +74,53 @@ def plane_normal(xyz: npt.ArrayLike) -> npt.NDArray[np.float64]:
     q = pts - pts.mean(axis=0)
     cov = (q.T @ q / len(q))[None]
     return _up(smallest_eigenvectors(cov)[0])
+
+
+def robust_plane_normal(xyz: npt.ArrayLike, *, min_points: int = 3, min_spread_m: float = 0.0,
+                        inlier_m: float = 0.02, keep: float = 0.75, steps: int = 4
+                        ) -> npt.NDArray[np.float64]:
+    """Up-pointing normal (3,) of the least-squares plane through the inliers of ``xyz`` (M, 3); NaN
+    when the points cannot carry a plane.
+
+    Ground-labelled points that are not ground (the flat top of a small rock, a pebble) lean a plain
+    least-squares plane over by tens of degrees on a small surface. So the plane is first fitted by
+    least trimmed squares (``steps`` concentration steps, each refitting the ``keep`` share of points
+    closest to the previous plane), then refitted on every point within ``max(inlier_m, 3 * 1.4826 *
+    MAD)`` of it (MAD: median absolute residual of the trimmed fit, so noise widens the band). NaN
+    when fewer than ``min_points`` points are left, or when they span less than ``min_spread_m``
+    (standard deviation) along their second principal axis: a thin strip of ground points (the front
+    edge of a rock seen from afar) does not fix the tilt across it.
+    """
+    pts = as_points(xyz)
+    if len(pts) < max(3, min_points):
+        return np.full(3, np.nan)
+
+    def fit(sel: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
+                                                    npt.NDArray[np.float64]]:
+        centre = sel.mean(axis=0)
+        q = sel - centre
+        evals, evecs = np.linalg.eigh(q.T @ q / len(q))
+        return centre, evecs[:, 0], evals
+
+    centre, normal, _ = fit(pts)
+    h = max(3, math.ceil(keep * len(pts)))
+    chosen: npt.NDArray[np.int64] | None = None
+    for _ in range(steps):
+        resid = np.abs((pts - centre) @ normal)
+        idx = np.sort(np.argpartition(resid, h - 1)[:h]) if h < len(pts) else np.arange(len(pts))
+        if chosen is not None and np.array_equal(idx, chosen):
+            break
+        chosen = idx
+        centre, normal, _ = fit(pts[idx])
+    resid = np.abs((pts - centre) @ normal)
+    band = max(inlier_m, 3.0 * 1.4826 * float(np.median(resid[chosen]) if chosen is not None else 0.0))
+    inliers = pts[resid <= band]
+    if len(inliers) < max(3, min_points):
+        return np.full(3, np.nan)
+    _, normal, evals = fit(inliers)
+    if float(np.sqrt(max(float(evals[1]), 0.0))) < min_spread_m:
+        return np.full(3, np.nan)
+    return _up(normal)
 
 
 def surface_normal_angles(normal: npt.ArrayLike, obstacle_m: npt.ArrayLike, *,
