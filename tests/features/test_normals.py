@@ -71,4 +71,6 @@ def test_normals_do_not_depend_on_point_order(seed: int) -> None:
     perm = rng.permutation(len(pts))
     a = estimate_normals(pts)
     b = estimate_normals(pts[perm])
-    np.testing.assert_allclose(b, a[perm], atol=1e-6)  # only summation order differs
+    # only summation order differs; the blob's nearly isotropic neighbourhoods have eigenvalue gaps
+    # small enough for that rounding to move a normal by ~1e-6 (seed 96), a wrong order moves it by ~1
+    np.testing.assert_allclose(b, a[perm], atol=1e-4)

@@ -85,7 +85,8 @@ class PerceptionConfig:
 
 
 def load_perception_config(path: Path | None, profile: str | None = None) -> PerceptionConfig:
-    """``[features]`` and ``[frames]`` of a TOML file over a named profile (default ``paper``)."""
+    """``[features]`` and ``[frames]`` of a TOML file; the ``[features]`` keys override a named profile
+    (default ``paper``)."""
     from workbench.features import PROFILES
 
     base = PROFILES.get(profile or "paper")
@@ -93,12 +94,9 @@ def load_perception_config(path: Path | None, profile: str | None = None) -> Per
         from workbench.core import UsageError
 
         raise UsageError(f"unknown feature profile {profile!r}; choose one of {', '.join(PROFILES)}")
-    if path is None:
-        return PerceptionConfig(features=base)
-    loaded = load_config(PerceptionConfig, path, overrides=None)
-    if profile is not None and profile != "paper":
-        return PerceptionConfig(features=base, frames=loaded.frames)
-    return loaded
+    features = load_config(FeatureConfig, path, section="features", base=base)
+    frames = load_config(FramesConfig, path, section="frames")
+    return PerceptionConfig(features=features, frames=frames)
 
 
 class FeatureSink:

@@ -1,6 +1,6 @@
 """Core: the error root, declared parameter constraints, config loading, optional-dependency gate."""
 
-from workbench.core.config import config_from_mapping, config_hash, config_to_dict, load_config
+from workbench.core.config import SECTIONS, config_from_mapping, config_hash, config_to_dict, load_config
 from workbench.core.deps import require
 from workbench.core.errors import (
     AnalysisError,
@@ -19,6 +19,7 @@ from workbench.core.errors import (
 from workbench.core.params import Interval, OneOf, check_param, validate_dataclass
 
 __all__ = [
+    "SECTIONS",
     "AnalysisError",
     "BagError",
     "ConfigError",

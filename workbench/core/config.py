@@ -20,17 +20,24 @@ from typing import Any, TypeVar
 
 from workbench.core.errors import ConfigError
 
-__all__ = ["config_from_mapping", "config_hash", "config_to_dict", "load_config"]
+__all__ = ["SECTIONS", "config_from_mapping", "config_hash", "config_to_dict", "load_config"]
 
 T = TypeVar("T")
 
+#: The top-level tables of the one TOML config file, each read by the layer that owns it. A table
+#: not in this list is an error (a misspelt ``[featurs]`` would otherwise leave every default in use).
+SECTIONS: tuple[str, ...] = ("ingest", "frames", "features", "push", "dataset", "model", "labels", "sim",
+                             "replay")
+
 
 def load_config(cls: type[T], path: Path | None = None, overrides: Mapping[str, Any] | None = None,
-                section: str | None = None) -> T:
+                section: str | None = None, *, base: T | None = None) -> T:
     """Build ``cls`` from the TOML file at ``path`` (optional), then apply ``overrides``.
 
     ``section`` picks a top-level table of the file (e.g. ``"features"``); missing sections give the
-    defaults. Override keys may be dotted (``"ground.cos_threshold"``).
+    defaults, or the values of ``base`` (a named profile) when given, which the file's keys override
+    one by one. Tables of the file not in :data:`SECTIONS` are errors. Override keys may be dotted
+    (``"ground.cos_threshold"``).
     """
     data: dict[str, Any] = {}
     where = "defaults"
@@ -46,10 +53,15 @@ def load_config(cls: type[T], path: Path | None = None, overrides: Mapping[str, 
         except OSError as err:
             raise ConfigError(f"{path}: cannot read config ({err.strerror})") from err
         if section is not None:
+            unknown = sorted(set(data) - set(SECTIONS))
+            if unknown:
+                raise ConfigError(f"{path}: unknown section [{unknown[0]}] (sections: {', '.join(SECTIONS)})")
             sub = data.get(section, {})
             if not isinstance(sub, dict):
                 raise ConfigError(f"{path}: [{section}] must be a table")
             data = sub
+    if base is not None:
+        data = _merge(config_to_dict(base), data)
     for key, value in (overrides or {}).items():
         if value is None:
             continue
@@ -58,7 +70,17 @@ def load_config(cls: type[T], path: Path | None = None, overrides: Mapping[str, 
         for part in parts[:-1]:
             node = node.setdefault(part, {})
         node[parts[-1]] = value
-    return config_from_mapping(cls, data, where=where)
+    return config_from_mapping(cls, data, where=where, prefix=f"{section}." if section else "")
+
+
+def _merge(under: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(under)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def config_from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "config",
@@ -71,7 +93,7 @@ def config_from_mapping(cls: type[T], data: Mapping[str, Any], where: str = "con
     unknown = sorted(set(data) - names)
     if unknown:
         allowed = ", ".join(sorted(names))
-        raise ConfigError(f"{where}: unknown key {prefix}{unknown[0]!r} (allowed: {allowed})")
+        raise ConfigError(f"{where}: unknown key {prefix + unknown[0]!r} (allowed: {allowed})")
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
         kwargs[name] = _coerce(hints[name], value, where, prefix + name)
