@@ -43,13 +43,15 @@ def test_truth_replays_agree_on_moved_and_are_stored(campaign: Path) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 8 open: on this 6-run campaign one cloud twin (0.78 kg rock) does not "
-                          "settle and one run has no perceived target, so only 4 of 6 replay", strict=False)
 def test_cloud_twins_agree_on_moved(campaign: Path) -> None:
+    # Every run whose cloud shows a target gets a twin that settles and replays (flat-bottomed hulls
+    # used to chatter in place past the settle timeout); the smallest rock (6 x 7 x 10 cm, 0.5 kg) is
+    # not segmented in some runs of the simulator's 160 x 120 camera: those report no target.
     outcomes = replay_runs(campaign, None, ReplayParams(), jobs=2)
-    ok = [o for o in outcomes if o.status == "ok"]
-    assert len(ok) == len(outcomes)
-    assert sum(o.moved_sim == o.moved_log for o in ok) >= 0.9 * len(ok)
+    with_target = [o for o in outcomes if o.status != "no_target"]
+    assert all(o.status == "ok" for o in with_target), [o.message for o in with_target]
+    assert len(with_target) >= len(outcomes) - 1
+    assert sum(o.moved_sim == o.moved_log for o in with_target) >= 0.9 * len(with_target)
 
 
 @pytest.mark.slow

@@ -145,3 +145,33 @@ def test_with_the_20_n_limit_moved_agrees_with_coulomb_away_from_the_limit() -> 
         assert moved == (required < arm.force_limit_n), (mass, mu, deg, required, got)
         checked += 1
     assert checked >= 60
+
+
+@pytest.mark.parametrize("drift_m", [0.0, 0.0005])
+def test_a_box_sliding_down_a_steep_slope_never_counts_as_settled(drift_m: float) -> None:
+    # The drift test (for twins whose flat faces chatter in place) must not take a slow slide for rest.
+    slope = math.radians(35.0)  # tan 35 deg = 0.70 > mu 0.6: it slides
+    physics = PhysicsConfig(mu_static=0.6, mu_kinetic=0.5, tool_mu=0.0, settle_drift_m=drift_m)
+    ground = PlaneGround.inclined(slope, 0.0)
+    normal = np.asarray(ground.normal)
+    down = push_axis(0.0, normal)
+    rotation = np.column_stack([down, np.cross(normal, down), normal])
+    with PushTwin(ground, box_rock("box", BOX_HALF, 2.0), physics, STIFF_ARM) as twin:
+        twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quat(rotation))
+        assert not twin.settle(timeout_s=1.0).settled
+
+
+def test_with_the_drift_test_a_box_at_rest_settles_as_before() -> None:
+    ground = PlaneGround.inclined(math.radians(10.0), 0.0)
+    normal = np.asarray(ground.normal)
+    down = push_axis(0.0, normal)
+    rotation = np.column_stack([down, np.cross(normal, down), normal])
+    times = []
+    for drift_m in (0.0, 0.0005):
+        physics = PhysicsConfig(settle_drift_m=drift_m)
+        with PushTwin(ground, box_rock("box", BOX_HALF, 2.0), physics, STIFF_ARM) as twin:
+            twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quat(rotation))
+            result = twin.settle(timeout_s=2.0)
+            assert result.settled
+            times.append(result.time_s)
+    assert times[1] <= times[0]

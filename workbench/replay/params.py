@@ -87,7 +87,10 @@ class ReplayParams:
     centre, outside ``ground_gap_m`` of its points, define the local plane; a rock with no label
     gets the mass of the first ``size_classes`` entry its estimated volume fits in; with
     ``mass_from_truth`` a simulated run's truth sidecar stands in for a person's rock label.
-    ``rock_masses`` maps rock label names to kg.
+    ``rock_masses`` maps rock label names to kg. A cloud twin's rock settles before the push (at most
+    ``settle_timeout_s``): it counts as at rest when its speeds stay low or when it stays within
+    ``settle_drift_m`` for 0.5 s (a hull closed down to the ground has a flat face that can chatter in
+    place on the plane; 10 of 90 demo twins never met the speed test).
 
     Push: ``saturation_fraction`` of the force limit marks logged samples where the arm was held at
     its cap (the command is then pushed ``saturation_lead_m`` ahead of the tool).
@@ -112,6 +115,7 @@ class ReplayParams:
     impratio: float = 10.0
     mass_scale: float = 1.0
     settle_timeout_s: float = 3.0
+    settle_drift_m: float = 0.0005
     ground_radius_m: float = 0.6
     ground_gap_m: float = 0.03
     min_ground_points: int = 30
@@ -147,6 +151,7 @@ class ReplayParams:
                 "impratio": Interval(float, 1, 100),
                 "mass_scale": _POS,
                 "settle_timeout_s": _POS,
+                "settle_drift_m": _NONNEG,
                 "ground_radius_m": _POS,
                 "ground_gap_m": _NONNEG,
                 "min_ground_points": Interval(int, 3, None),

@@ -123,6 +123,7 @@ def _physics(params: ReplayParams) -> PhysicsConfig:
         mu_kinetic=params.mu_kinetic,
         tool_mu=params.tool_mu,
         settle_timeout_s=params.settle_timeout_s,
+        settle_drift_m=params.settle_drift_m,
     )
 
 

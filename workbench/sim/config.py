@@ -183,6 +183,11 @@ class PhysicsConfig:
     ``tool_mu`` is the tool-rock friction (0 gives a frictionless, condim 1 tool). A rock is settled
     when |v| < ``settle_speed_m_s`` and |w| < ``settle_omega_rad_s`` for ``settle_hold_s``; after
     ``settle_timeout_s`` the experiment is re-seeded (at most ``max_attempts`` placements).
+    ``settle_drift_m`` > 0 also counts a rock as settled when over 0.5 s (or ``settle_hold_s`` if
+    longer) it has moved less than that and turned less than ``settle_drift_m / 0.1 m`` radians,
+    whatever its speeds:
+    a hull with a flat face on a plane (a twin built from a cloud) can chatter in place at a few
+    tenths of mm/s for ever. 0 (the simulator's default) keeps the speed test alone.
     """
 
     timestep_s: float = 0.001
@@ -197,6 +202,7 @@ class PhysicsConfig:
     settle_hold_s: float = 0.1
     settle_timeout_s: float = 5.0
     max_attempts: int = 8
+    settle_drift_m: float = 0.0
 
     def __post_init__(self) -> None:
         validate_dataclass(self, {
@@ -204,7 +210,7 @@ class PhysicsConfig:
             "mu_static": Interval(float, 0, 3), "mu_kinetic": Interval(float, 0, 3),
             "tool_mu": Interval(float, 0, 3), "slip_speed_m_s": _POS, "stick_speed_m_s": _POS,
             "settle_speed_m_s": _POS, "settle_omega_rad_s": _POS, "settle_hold_s": _NONNEG,
-            "settle_timeout_s": _POS, "max_attempts": Interval(int, 1, 100),
+            "settle_timeout_s": _POS, "max_attempts": Interval(int, 1, 100), "settle_drift_m": _NONNEG,
         }, prefix="physics.")
         if self.mu_kinetic > self.mu_static:
             raise ConfigError(f"'physics.mu_kinetic' ({self.mu_kinetic}) must not exceed "

@@ -27,6 +27,9 @@ __all__ = ["PushFrame", "PushTrace", "PushTwin", "SettleResult", "matrix_to_quat
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Window of the settle drift test (see PhysicsConfig.settle_drift_m).
+_DRIFT_WINDOW_S = 0.5
+
 
 def quat_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
     """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
@@ -191,7 +194,8 @@ class PushTwin:
 
     def settle(self, timeout_s: float | None = None, check_every: int = 10) -> SettleResult:
         """Step (friction at ``mu_static``) until the rock's |v| and |w| stay under the settle
-        thresholds for ``settle_hold_s``, or ``timeout_s`` (default ``settle_timeout_s``) passes."""
+        thresholds for ``settle_hold_s`` (or, with ``settle_drift_m``, it stays put that long), or
+        ``timeout_s`` (default ``settle_timeout_s``) passes."""
         p = self.physics
         timeout = p.settle_timeout_s if timeout_s is None else timeout_s
         self._set_mu(p.mu_static)
@@ -201,6 +205,8 @@ class PushTwin:
         still = 0
         steps = 0
         settled = False
+        ref_pos, ref_quat = self.rock_pose()
+        ref_step = 0
         while steps < n_max:
             self._mj.mj_step(self.model, self.data, check_every)
             steps += check_every
@@ -214,6 +220,14 @@ class PushTwin:
                     break
             else:
                 still = 0
+            if p.settle_drift_m > 0:
+                pos, quat = self.rock_pose()
+                turn = 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(quat, ref_quat))))))
+                if float(np.linalg.norm(pos - ref_pos)) > p.settle_drift_m or turn > p.settle_drift_m / 0.1:
+                    ref_pos, ref_quat, ref_step = pos, quat, steps
+                elif steps - ref_step >= max(hold_steps, round(_DRIFT_WINDOW_S / dt)):
+                    settled = True
+                    break
         pos, quat = self.rock_pose()
         return SettleResult(settled=settled, time_s=steps * dt, position_m=pos, quat_wxyz=quat)
 
