@@ -44,3 +44,26 @@ def test_a_campaign_needs_at_least_one_run_and_a_known_format(tmp_path: Path) ->
         simulate_campaign(0, tmp_path, "ros1")
     with pytest.raises(SimError, match="unknown bag format"):
         simulate_campaign(1, tmp_path, "rosbag3")  # type: ignore[arg-type]
+
+
+@pytest.mark.slow
+def test_a_folder_with_the_same_campaign_is_reused_and_extended_and_another_is_refused_up_front(
+        tmp_path: Path) -> None:
+    out = tmp_path / "camp"
+    first = simulate_campaign(2, out, "mcap", seed=4, jobs=1)
+    before = _tree(out)
+    mtimes = {p: p.stat().st_mtime_ns for p in first}
+    again = simulate_campaign(2, out, "mcap", seed=4, jobs=1)  # same campaign: nothing simulated
+    assert again == first
+    assert {p: p.stat().st_mtime_ns for p in again} == mtimes
+    assert _tree(out) == before
+    bigger = simulate_campaign(3, out, "mcap", seed=4, jobs=1)  # one more run, the two kept
+    assert bigger[:2] == first
+    assert {p: p.stat().st_mtime_ns for p in bigger[:2]} == mtimes
+    fresh = simulate_campaign(3, tmp_path / "fresh", "mcap", seed=4, jobs=1)
+    assert _tree(out) == _tree(fresh[0].parent)  # the extended folder is what one go writes
+    with pytest.raises(SimError, match=r"holds another campaign \(seed 4, format mcap"):
+        simulate_campaign(3, out, "mcap", seed=5, jobs=1)
+    (out / CAMPAIGN_FILE).unlink()
+    with pytest.raises(SimError, match=r"no campaign.json \(an interrupted campaign\?\)"):
+        simulate_campaign(3, out, "mcap", seed=4, jobs=1)

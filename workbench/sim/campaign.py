@@ -5,11 +5,15 @@ directory, or ``.mcap``; see :func:`workbench.sim.bagwriter.bag_path`), its
 ``<name>.truth.json`` sidecar, and ``campaign.json`` (seed, format, effective config, the run list,
 and the terrain: generator settings, features and the height map itself in 0.1 mm units, bottom row
 first). Run ``i`` depends only on (config, seed, i), so the same seed gives byte-identical bags for
-any ``jobs``.
+any ``jobs``. So a folder that already holds a finished campaign of the same seed, format and
+config is reused: its runs are kept (not simulated again) and only missing ones are added, which
+makes a second ``workbench demo`` fast; a folder holding anything else is refused before any run
+is simulated.
 """
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import os
 from collections.abc import Callable
@@ -20,9 +24,22 @@ from pathlib import Path
 import numpy as np
 
 from workbench.core import SimError, config_hash, config_to_dict
-from workbench.sim.bagwriter import BAG_FORMATS, BagFormatName, truth_json, write_experiment
+from workbench.sim.bagwriter import (
+    BAG_FORMATS,
+    BagFormatName,
+    bag_path,
+    truth_json,
+    truth_path,
+    write_experiment,
+)
 from workbench.sim.config import SimConfig
-from workbench.sim.experiment import TRUTH_SCHEMA, campaign_height_map, simulate_experiment
+from workbench.sim.experiment import (
+    TRUTH_SCHEMA,
+    campaign_height_map,
+    plan_run,
+    run_name,
+    simulate_experiment,
+)
 
 __all__ = ["CAMPAIGN_FILE", "simulate_campaign"]
 
@@ -40,6 +57,42 @@ def _limit_threads() -> None:
 def _run_one(config: SimConfig, seed: int, index: int, out_dir: str, fmt: BagFormatName) -> str:
     result = simulate_experiment(config, seed, index)
     return str(write_experiment(result, Path(out_dir), fmt))
+
+
+def _reusable_runs(n_runs: int, out: Path, fmt: BagFormatName, seed: int, config: SimConfig
+                   ) -> dict[int, Path]:
+    """Runs of a finished campaign in ``out`` with the same seed, format and config (index -> bag);
+    raises SimError, before anything is simulated, when ``out`` holds bags of another campaign."""
+    names = {}
+    for i in range(n_runs):
+        rock, terrain = plan_run(config, i)
+        names[i] = run_name(terrain, rock.name, i)
+    present = {i for i, name in names.items() if bag_path(out, name, fmt).exists()}
+    record = out / CAMPAIGN_FILE
+    if not present and not record.exists():
+        return {}
+    try:
+        prev = json.loads(record.read_text(encoding="utf-8"))
+        same = (prev["seed"], prev["format"], prev["config_hash"]) == (seed, fmt, config_hash(config))
+        listed = set(prev["runs"])
+    except FileNotFoundError:
+        raise SimError(f"{out}: holds simulated bags but no {CAMPAIGN_FILE} (an interrupted campaign?); "
+                       "write the campaign to an empty folder or remove it") from None
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SimError(f"{record}: not a campaign record ({err}); write the campaign to an empty folder "
+                       "or remove it") from err
+    if not same:
+        raise SimError(f"{out}: holds another campaign (seed {prev['seed']}, format {prev['format']}, config "
+                       f"{prev['config_hash']}); write this one (seed {seed}, format {fmt}, config "
+                       f"{config_hash(config)}) to an empty folder or remove it")
+    reuse = {}
+    for i in sorted(present):
+        bag = bag_path(out, names[i], fmt)
+        if bag.name not in listed or not truth_path(out, names[i]).is_file():
+            raise SimError(f"{bag}: exists but is not a finished run of the campaign in {out} (an "
+                           "interrupted campaign?); remove it")
+        reuse[i] = bag
+    return reuse
 
 
 def _campaign_record(config: SimConfig, seed: int, fmt: str, paths: list[Path]) -> str:
@@ -81,17 +134,21 @@ def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mca
     cfg = SimConfig() if config is None else config
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: dict[int, Path] = {}
-    if jobs == 1 or n_runs == 1:
-        for i in range(n_runs):
+    paths = _reusable_runs(n_runs, out, fmt, seed, cfg)
+    for i in sorted(paths):
+        if on_done is not None:
+            on_done(i, paths[i])
+    todo = [i for i in range(n_runs) if i not in paths]
+    if jobs == 1 or len(todo) <= 1:
+        for i in todo:
             paths[i] = Path(_run_one(cfg, seed, i, str(out), fmt))
             if on_done is not None:
                 on_done(i, paths[i])
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=min(jobs, n_runs, os.cpu_count() or jobs), mp_context=ctx,
+        with ProcessPoolExecutor(max_workers=min(jobs, len(todo), os.cpu_count() or jobs), mp_context=ctx,
                                  initializer=_limit_threads) as pool:
-            futures = {pool.submit(_run_one, cfg, seed, i, str(out), fmt): i for i in range(n_runs)}
+            futures = {pool.submit(_run_one, cfg, seed, i, str(out), fmt): i for i in todo}
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
