@@ -13,11 +13,11 @@ from typer.testing import CliRunner
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import ingest
 from workbench.app.perception import PerceptionConfig
-from workbench.app.replay import replay_key, replay_runs
+from workbench.app.replay import calibrate_runs, replay_key, replay_runs
 from workbench.app.simulate import simulate
 from workbench.cli.cmd_replay import register
 from workbench.replay import ReplayParams
-from workbench.sim import SimConfig
+from workbench.sim import PhysicsConfig, SimConfig
 from workbench.store import Store
 
 
@@ -83,3 +83,23 @@ def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
     assert [o["run_id"] for o in objs] == ids
     for key in ("rmse_n", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log", "moved_sim"):
         assert key in objs[0]
+
+
+@pytest.mark.slow
+def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud_twins(
+        tmp_path_factory: pytest.TempPathFactory) -> None:
+    out = tmp_path_factory.mktemp("slippery")
+    cfg = SimConfig(physics=PhysicsConfig(mu_static=0.45, mu_kinetic=0.375))  # the twin assumes 0.6
+    bags = simulate(12, out / "bags", "ros2-mcap", 3, cfg, 2)
+    ingest(bags, out / "store", IngestConfig(), jobs=2, perception=PerceptionConfig())
+    by_run = {Path(str(r["source_path"])).name: str(r["run_id"])
+              for r in Store.open(out / "store").query("SELECT run_id, source_path FROM runs").to_pylist()}
+    ids = [by_run[b.name] for b in bags]
+    rep = calibrate_runs(out / "store", ids[:8], ReplayParams(), ["mu"], out / "calibrated.toml",
+                         held_out=ids[8:], truth=True, held_out_truth=False, jobs=2, xtol=0.002,
+                         max_evaluations=25)
+    assert rep.held_out_source == "cloud"
+    assert rep.result.objective < rep.result.initial_objective
+    assert rep.result.params.mu < 0.6  # towards the true 0.45 (within 15 % here; see issue 8's note)
+    assert rep.held_out_after < rep.held_out_before
+    assert "mu = " in (out / "calibrated.toml").read_text()

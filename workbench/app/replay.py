@@ -322,6 +322,7 @@ class CalibrationReport:
     held_out_before: float
     held_out_after: float
     held_out: tuple[ReplayOutcome, ...]
+    held_out_source: str = "cloud"
 
 
 class _PoolEvaluator:
@@ -343,6 +344,7 @@ def calibrate_runs(
     *,
     held_out: Sequence[str] = (),
     truth: bool = False,
+    held_out_truth: bool | None = None,
     jobs: int = 1,
     perception: PerceptionConfig | None = None,
     xtol: float = 1e-3,
@@ -350,11 +352,14 @@ def calibrate_runs(
     on_step: Callable[[CalibrationStep], None] | None = None,
 ) -> CalibrationReport:
     """Fit ``names`` to ``run_ids``, write the calibrated parameter file to ``out_path``, and replay
-    ``held_out`` with the nominal and the calibrated parameters."""
+    ``held_out`` with the nominal and the calibrated parameters. ``truth`` builds the fit runs' twins
+    from the truth sidecars; ``held_out_truth`` does so for the held-out runs (None: as ``truth``), so
+    a friction fitted on true geometry can be checked on twins built from the cloud."""
     perc = perception or PerceptionConfig()
     store = Store.open(store_root)
     fit_cases = [load_case(store, r, truth, perc) for r in run_ids]
-    held_cases = [load_case(store, r, truth, perc) for r in held_out]
+    held_from_truth = truth if held_out_truth is None else held_out_truth
+    held_cases = [load_case(store, r, held_from_truth, perc) for r in held_out]
     pool = _pool(jobs) if jobs > 1 else None
     try:
         evaluator = _PoolEvaluator(pool)
@@ -390,4 +395,5 @@ def calibrate_runs(
         held_out_before=mean_error(before),
         held_out_after=mean_error(after),
         held_out=tuple(after),
+        held_out_source="truth" if held_from_truth else "cloud",
     )

@@ -65,6 +65,11 @@ def replay(
     held_out: Annotated[
         list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on.")
     ] = None,
+    held_out_cloud: Annotated[
+        bool,
+        typer.Option("--held-out-cloud", help="Build the held-out twins from the cloud even with --truth "
+                                               "(calibrate on true geometry, check on perceived)."),
+    ] = False,
     out: Annotated[
         Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")
     ] = Path("replay-calibrated.toml"),
@@ -78,7 +83,8 @@ def replay(
         cfg = load_params(params)
         if do_calibrate:
             rep = calibrate_runs(
-                store, runs, cfg, param or ["mu"], out, held_out=held_out or (), truth=truth, jobs=jobs
+                store, runs, cfg, param or ["mu"], out, held_out=held_out or (), truth=truth, jobs=jobs,
+                held_out_truth=False if held_out_cloud else None,
             )
             res = rep.result
             values = {n: float(getattr(res.params, n)) for n in res.names}
@@ -89,6 +95,7 @@ def replay(
                 "values": values,
                 "objective_initial": res.initial_objective,
                 "objective": res.objective,
+                "held_out_twins": rep.held_out_source,
                 "held_out_before": _num(rep.held_out_before),
                 "held_out_after": _num(rep.held_out_after),
                 "path": [{"values": s.values, "objective": s.objective} for s in res.path],
@@ -102,7 +109,8 @@ def replay(
                         f"({res.method}, {len(res.path)} evaluations)",
                         f"mean nrmse_50ms on the fit runs: {res.initial_objective:.4f} -> "
                         f"{res.objective:.4f}",
-                        f"held-out mean nrmse_50ms: {rep.held_out_before:.4f} -> {rep.held_out_after:.4f}",
+                        f"held-out mean nrmse_50ms ({rep.held_out_source} twins): "
+                        f"{rep.held_out_before:.4f} -> {rep.held_out_after:.4f}",
                         f"wrote {rep.params_path}",
                     ]
                 )
