@@ -10,7 +10,8 @@ Writes a plain MCAP file of 100k-point clouds (x y z rgb, 10 Hz) plus a 500 Hz W
 * our vectorised PointCloud2 decoder against a per-point ``struct.unpack`` loop (the study's code);
 * peak memory of an ingest subprocess, for the full bag and a bag half its size.
 
-Usage: ``python bench/bench_ingest.py [--mb 500] [--repeat 3] [--keep DIR]``. Medians are printed.
+Usage: ``python bench/bench_ingest.py [--mb 500] [--repeat 3] [--keep DIR] [--compression zstd|lz4|none]``.
+Medians are printed.
 """
 
 from __future__ import annotations

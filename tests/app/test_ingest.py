@@ -96,3 +96,22 @@ def test_time_source_falls_back_to_log_time_when_header_stamps_are_zero(tmp_path
     wr = store.query("SELECT stamp_ns, log_time_ns FROM wrench ORDER BY stamp_ns").to_pylist()
     assert [r["stamp_ns"] for r in wr] == [w.stamp_ns for w in wrenches]
     assert [r["log_time_ns"] for r in wr] == [w.log_ns for w in wrenches]
+
+
+@pytest.mark.parametrize("fmt", ["mcap-ros2", "ros1"])
+def test_the_stored_tables_do_not_depend_on_when_the_viewing_copy_is_flushed(
+    tmp_path: Path, fmt: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import workbench.app.ingest as ingest_module
+
+    bag = write_bag(tmp_path / bag_name(fmt), fmt, make_clouds(6, 400, seed=5, nan_every=7),
+                    make_wrenches(90, seed=5))
+    # The 40th wrench sample (before the second frame) opens the run; frames go out in batches too.
+    config = IngestConfig(batch_rows=40)
+    ingest([bag], tmp_path / "whole", config)
+    monkeypatch.setattr(ingest_module, "_CLOUD_FLUSH_POINTS", 1)  # every frame, once the run id is known
+    ingest([bag], tmp_path / "eager", config)
+    whole, eager = Store.open(tmp_path / "whole"), Store.open(tmp_path / "eager")
+    for table in ("frames", "clouds", "wrench", "topics"):
+        assert whole.table(table).equals(eager.table(table)), table
+    assert eager.table("clouds").num_rows > 0

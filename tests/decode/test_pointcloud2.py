@@ -18,6 +18,7 @@ from rosbags.typesys.store import Typestore
 from workbench.core.errors import DecodeError
 from workbench.decode import (
     MessageTypes,
+    PointCloud,
     PointFieldSpec,
     decode_pointcloud2,
     pointcloud_from_buffer,
@@ -163,18 +164,24 @@ def test_any_pointcloud2_layout_decodes_like_the_per_point_reference(
     layout: tuple[list[PointFieldSpec], bytes, int, int, int, int, bool],
 ) -> None:
     fields, data, width, height, point_step, row_step, bigendian = layout
-    cloud = pointcloud_from_buffer(
-        fields,
-        memoryview(data),
-        width=width,
-        height=height,
-        point_step=point_step,
-        row_step=row_step,
-        is_bigendian=bigendian,
-    )
     ref = reference_decode(fields, data, width, height, point_step, row_step, bigendian)
+    for is_dense in (True, False):  # the flag only orders the checks; it must not change the result
+        cloud = pointcloud_from_buffer(
+            fields,
+            memoryview(data),
+            width=width,
+            height=height,
+            point_step=point_step,
+            row_step=row_step,
+            is_bigendian=bigendian,
+            is_dense=is_dense,
+        )
+        assert cloud.n_points == width * height
+        _assert_like_reference(cloud, ref)
 
-    assert cloud.n_points == ref.n_points == width * height
+
+def _assert_like_reference(cloud: PointCloud, ref: Reference) -> None:
+    assert cloud.n_points == ref.n_points
     assert cloud.n_valid == len(ref.xyz)
     assert cloud.xyz.dtype == np.float32
     assert cloud.xyz.shape == (len(ref.xyz), 3)
@@ -190,6 +197,47 @@ def test_any_pointcloud2_layout_decodes_like_the_per_point_reference(
         want = np.asarray(values).reshape(len(values), -1)
         np.testing.assert_array_equal(got.reshape(len(values), -1), want)
         assert got.dtype.isnative
+
+
+@st.composite
+def packed_layouts(draw: st.DrawFn) -> tuple[list[PointFieldSpec], bytes, int, int, int]:
+    """Native float32 x, y, z side by side (the decoder's fast paths), 16-byte points likely, NaN and
+    inf in any coordinate and in the other slots, the buffer not always 4-byte aligned."""
+    point_step = draw(st.sampled_from([12, 16, 16, 16, 20, 24, 32]))
+    x_offset = draw(st.sampled_from(range(0, point_step - 11, 4)))
+    fields = [PointFieldSpec(c, x_offset + 4 * i, 7) for i, c in enumerate("xyz")]
+    if x_offset >= 4:
+        fields.append(PointFieldSpec("intensity", 0, 7))
+    elif point_step >= 16:
+        fields.append(PointFieldSpec("intensity", 12, 7))
+    n = draw(st.integers(1, 2500))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    slots = rng.normal(0, 100, (n, point_step // 4)).astype(np.float32)
+    share = draw(st.sampled_from([0.0, 0.001, 0.3, 1.0]))
+    bad = rng.random(slots.shape) < share
+    slots[bad] = rng.choice(np.array([np.nan, np.inf, -np.inf], np.float32), int(bad.sum()))
+    lead = draw(st.integers(0, 3))
+    return fields, bytes(lead) + slots.tobytes(), lead, n, point_step
+
+
+@given(packed_layouts(), st.booleans(), st.booleans())
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def test_packed_xyz_clouds_decode_like_the_reference_whatever_is_dense_says(
+    layout: tuple[list[PointFieldSpec], bytes, int, int, int], is_dense: bool, extra: bool,
+) -> None:
+    fields, data, lead, n, point_step = layout
+    body = data[lead:]
+    cloud = pointcloud_from_buffer(fields, memoryview(data)[lead:], width=n, height=1, point_step=point_step,
+                                   row_step=n * point_step, is_bigendian=False, is_dense=is_dense,
+                                   extra_fields=extra)
+    ref = reference_decode(fields, body, n, 1, point_step, n * point_step, False)
+    if not extra:
+        ref.intensity = None
+    _assert_like_reference(cloud, ref)
+    if cloud.n_valid:
+        assert cloud.bounds_m is not None
+        np.testing.assert_array_equal(cloud.bounds_m[0], cloud.xyz.min(axis=0))
+        np.testing.assert_array_equal(cloud.bounds_m[1], cloud.xyz.max(axis=0))
 
 
 # -- specific layouts ---------------------------------------------------------------------------

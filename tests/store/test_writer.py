@@ -193,15 +193,29 @@ def test_a_replace_that_died_between_its_renames_gets_the_old_run_back(store):
 def test_big_appends_are_streamed_to_disk_in_row_groups_before_commit(store):
     batch = ROW_GROUP_ROWS // 4 + 1
     with store.begin_run("run-a") as writer:
-        for _ in range(5):
+        for _ in range(9):
             writer.append("wrench", wrench(batch))
         staged = store.root / "staging" / "run-a" / "wrench.parquet"
-        assert staged.stat().st_size > 0  # the first row group is on disk already
+        # The second row group is queued only once the first is written (by the helper thread).
+        assert staged.stat().st_size > 100_000
         writer.commit()
     meta = pq.ParquetFile(store.root / "runs" / "run-a" / "wrench.parquet").metadata
-    assert meta.num_rows == 5 * batch
+    assert meta.num_rows == 9 * batch
     assert meta.num_row_groups >= 2
     assert max(meta.row_group(i).num_rows for i in range(meta.num_row_groups)) <= ROW_GROUP_ROWS
+
+
+def test_a_row_group_that_cannot_be_written_fails_the_run_with_a_store_error(store, monkeypatch):
+    def disk_full(self: object, *args: object, **kwargs: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pq.ParquetWriter, "write_table", disk_full)
+    with store.begin_run("run-a") as writer:
+        writer.append("wrench", wrench(ROW_GROUP_ROWS))  # written by the helper thread, which fails
+        with pytest.raises(StoreError, match=r"No space left on device\); is the disk full"):
+            writer.append("wrench", wrench(ROW_GROUP_ROWS))  # waits for that write first
+    assert not store.has_run("run-a")
+    assert staging_entries(store) == []
 
 
 def test_threads_writing_the_same_run_commit_it_once(store):

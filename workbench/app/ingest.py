@@ -8,6 +8,7 @@ commits atomically; damaged inputs are read as far as possible and flagged.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -134,6 +135,11 @@ class _LazyRun:
     def run_id(self) -> str:
         return self.future.result()
 
+    @property
+    def ready(self) -> bool:
+        """Whether :meth:`writer` returns without waiting for the content hash."""
+        return self._writer is not None or self.future.done()
+
     def writer(self) -> RunWriter:
         if self._writer is None:
             writer = self.stack.enter_context(self.store.begin_run(self.run_id, force=self.force))
@@ -216,7 +222,11 @@ class _RunSink:
         self.n_frames += 1
         if len(rows["stamp_ns"]) >= self.config.batch_rows // 4:
             self.flush_frames()
-        if self.cloud_points >= self.config.batch_rows * 100:
+        # The viewing copy goes to the store about a row group at a time, written there on the other
+        # core while reading goes on, once the run id is known; until then it is buffered up to
+        # 100 * batch_rows points.
+        if self.cloud_points >= self.config.batch_rows * 100 or (
+                self.cloud_points >= _CLOUD_FLUSH_POINTS and self.run.ready):
             self.flush_clouds()
         return source
 
@@ -237,12 +247,15 @@ class _RunSink:
             self._flush("wrench", self.wrench_rows)
         return source
 
-    def add_wrench_raw(self, msg: RawMessage) -> None:
-        """Buffer a standard-layout WrenchStamped payload; decoded in bulk at the next flush."""
+    def add_wrench_raw(self, msg: RawMessage) -> str:
+        """Buffer a standard-layout WrenchStamped payload; decoded in bulk at the next flush.
+
+        Returns '' (the time source is known only after the bulk decode)."""
         self.wrench_raw.append((msg.connection, msg.log_time_ns, bytes(msg.data)))
         self.n_wrench += 1
         if len(self.wrench_raw) >= self.config.batch_rows:
             self.flush_wrench()
+        return ""
 
     def _decode_raw_wrenches(self, types: MessageTypes) -> None:
         groups: dict[int, list[tuple[Connection, int, bytes]]] = defaultdict(list)
@@ -400,22 +413,27 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
     decode_failures: Counter[str] = Counter()
     sink = _RunSink(run, config, features, types)
     n_read = 0
-    first_ns: int | None = None
-    last_ns: int | None = None
+    first_ns = _NO_TIME
+    last_ns = -_NO_TIME
+    # One handler per connection, chosen once: the hot loop only counts and dispatches.
+    handlers = {con.id: _handler(sink, types, kind, con) for con in connections
+                if (kind := kinds.get(con.id)) is not None}
+    topic_stats = {con.id: stats[con.topic] for con in connections}
     for msg in reader.messages():
         n_read += 1
         con = msg.connection
-        st = stats[con.topic]
+        st = topic_stats[con.id]
         st.n_read += 1
-        if first_ns is None or msg.log_time_ns < first_ns:
-            first_ns = msg.log_time_ns
-        if last_ns is None or msg.log_time_ns > last_ns:
-            last_ns = msg.log_time_ns
-        kind = kinds.get(con.id)
-        if kind is None:
+        log_ns = msg.log_time_ns
+        if log_ns < first_ns:  # noqa: PLR1730 - cheaper than a min() call, once per message
+            first_ns = log_ns
+        if log_ns > last_ns:  # noqa: PLR1730
+            last_ns = log_ns
+        handler = handlers.get(con.id)
+        if handler is None:
             continue
         try:
-            source = _decode_into(sink, types, kind, msg)
+            source = handler(msg)
         except DecodeError as err:
             decode_failures[f"{con.topic}: {err}"] += 1
             continue
@@ -433,12 +451,13 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
     if n_announced is not None and n_read < n_announced and not health.damaged:
         health.warn(f"read {n_read} of {n_announced} announced messages")
     summary = reader.summary
-    start_ns = summary.start_ns if summary.start_ns is not None else first_ns
-    end_ns = summary.end_ns if summary.end_ns is not None else last_ns
-    if first_ns is not None and (start_ns is None or first_ns < start_ns):
-        start_ns = first_ns
-    if last_ns is not None and (end_ns is None or last_ns > end_ns):
-        end_ns = last_ns
+    seen = (first_ns, last_ns) if n_read else (None, None)
+    start_ns = summary.start_ns if summary.start_ns is not None else seen[0]
+    end_ns = summary.end_ns if summary.end_ns is not None else seen[1]
+    if seen[0] is not None and (start_ns is None or seen[0] < start_ns):
+        start_ns = seen[0]
+    if seen[1] is not None and (end_ns is None or seen[1] > end_ns):
+        end_ns = seen[1]
     status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
     selected_topics = {c.topic for c in connections if c.id in kinds}
     topic_names = sorted(stats)
@@ -480,7 +499,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         "features_config_hash": [None if features is None else features.key],
     })
     writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
-                          versions=package_versions())
+                          versions=_versions())
     writer.commit()
     if features is not None:
         features.finish({"source_path": str(path.resolve())})
@@ -491,14 +510,47 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
                         features.seconds if features is not None else 0.0)
 
 
+@functools.cache
+def _cached_versions() -> tuple[tuple[str, str], ...]:
+    return tuple(package_versions().items())
+
+
+def _versions() -> dict[str, str]:
+    """:func:`package_versions`, read once per process (reading package metadata takes ~4 ms)."""
+    return dict(_cached_versions())
+
+
+_CLOUD_FLUSH_POINTS = 250_000
+"""Viewing-copy points handed to the store at once when its writer is open (near a row group)."""
+
+_NO_TIME = 2**64
+"""Start value of the earliest log time seen (larger than any uint64 time in a bag)."""
+
+Handler = Callable[[RawMessage], str]
+"""Decodes one message of a connection into the sink; returns the time source used ('' if none)."""
+
+
+def _handler(sink: _RunSink, types: MessageTypes, kind: Kind, con: Connection) -> Handler:
+    """The handler for messages of ``con`` decoded as ``kind``."""
+    if kind == "wrench" and types.has_layout(con, WRENCH_STAMPED):
+        return sink.add_wrench_raw
+    if kind == "cloud":
+        def cloud(msg: RawMessage) -> str:
+            return sink.add_cloud(msg, decode_pointcloud2(msg, types, extra_fields=False))
+        return cloud
+
+    def other(msg: RawMessage) -> str:
+        return _decode_into(sink, types, kind, msg)
+    return other
+
+
 def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessage) -> str:
     topic = msg.connection.topic
     if kind == "cloud":
         return sink.add_cloud(msg, decode_pointcloud2(msg, types, extra_fields=False))
     if kind == "wrench":
         if types.has_layout(msg.connection, WRENCH_STAMPED):
-            sink.add_wrench_raw(msg)
-            return ""
+            return sink.add_wrench_raw(msg)
         w = decode_wrench(msg, types)
         return sink.add_wrench(msg, topic, w.header_stamp_ns, w.frame_id, w.force_n, w.torque_nm)
     if kind in ("tf", "tf_static"):

@@ -150,35 +150,48 @@ _NATIVE_F4 = np.dtype(np.float32)
 Bounds = tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]
 
 
+_WIDE_POINTS: Final = 1024
+
+
 def xyz_bounds(xyz: npt.NDArray[np.float32]) -> Bounds:
     """Per-axis (min, max) of contiguous (N, 3) points; NaN or inf show in the result (no warning).
 
-    Reducing 64 points per row (192 columns) at once keeps numpy's inner loop contiguous: faster
-    than axis-0 reductions of the (N, 3) array or a transposed copy.
+    The points are reduced 1024 at a time (rows of 3072 values) so that numpy's inner loop runs
+    long and contiguous: about twice as fast as rows of 64 points, and 50 to 100 times faster than
+    axis-0 reductions of the (N, 3) array. A tail shorter than a row is covered by one row that
+    overlaps the previous one (min and max do not mind seeing points twice).
     """
     pts = np.ascontiguousarray(xyz)
     n = pts.shape[0]
-    k = n - n % 64
-    lo = np.full(3, np.inf, dtype=pts.dtype)
-    hi = np.full(3, -np.inf, dtype=pts.dtype)
-    if k:
-        wide = pts[:k].reshape(-1, 192)
-        lo = wide.min(axis=0).reshape(64, 3).min(axis=0)
-        hi = wide.max(axis=0).reshape(64, 3).max(axis=0)
+    if n < _WIDE_POINTS:
+        if n == 0:
+            return (np.full(3, np.inf, dtype=pts.dtype), np.full(3, -np.inf, dtype=pts.dtype))
+        cols = [pts[:, i] for i in range(3)]
+        return (np.array([c.min() for c in cols], dtype=pts.dtype),
+                np.array([c.max() for c in cols], dtype=pts.dtype))
+    k = n - n % _WIDE_POINTS
+    wide = pts[:k].reshape(-1, 3 * _WIDE_POINTS)
+    lo = np.minimum.reduce(wide, axis=0)
+    hi = np.maximum.reduce(wide, axis=0)
     if k < n:
-        lo = np.minimum(lo, pts[k:].min(axis=0))
-        hi = np.maximum(hi, pts[k:].max(axis=0))
-    return lo, hi
+        tail = pts[n - _WIDE_POINTS:].reshape(-1)
+        np.minimum(lo, tail, out=lo)
+        np.maximum(hi, tail, out=hi)
+    lo = np.minimum.reduce(lo.reshape(-1, 192), axis=0)
+    hi = np.maximum.reduce(hi.reshape(-1, 192), axis=0)
+    return lo.reshape(64, 3).min(axis=0), hi.reshape(64, 3).max(axis=0)
 
 
 def _packed_xyz(layout: dict[str, _Field], buf: npt.NDArray[np.uint8], n: int, point_step: int,
-                contiguous_rows: bool
+                contiguous_rows: bool, dense_hint: bool
                 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_] | None, Bounds | None] | None:
     """Fast path for the common layout: x, y, z native float32 next to each other in each point.
 
-    One copy of the three columns, then the bounds; finite bounds prove every point finite, so the
-    finiteness test runs only when some point is NaN or inf. ``None`` when the layout is anything
-    else (the general path handles it).
+    One copy of the three columns, then the bounds. ``None`` when the layout is anything else (the
+    general path handles it). Which check runs first follows the message's ``is_dense`` flag, only
+    for speed: a dense cloud gets its bounds straight away (finite bounds prove every point finite),
+    another is tested for finiteness first (one flat pass whose result also finds the invalid
+    points). Either way NaN and inf points are dropped.
     """
     x, y, z = layout["x"], layout["y"], layout["z"]
     if not (contiguous_rows and n > 0 and buf.size >= n * point_step
@@ -189,15 +202,50 @@ def _packed_xyz(layout: dict[str, _Field], buf: npt.NDArray[np.uint8], n: int, p
     # Copying 12-byte void items is about 4x faster than a strided float32 (n, 3) copy, and always
     # copies (the result never aliases the message buffer).
     triple = np.dtype({"names": ["p"], "formats": ["V12"], "offsets": [x.offset], "itemsize": point_step})
-    raw = np.ndarray(shape=(n,), dtype=triple, buffer=buf)["p"].copy()
+    items = np.ndarray(shape=(n,), dtype=triple, buffer=buf)["p"]
+    if not dense_hint and point_step == _QUAD_STEP and x.offset in (0, 4):
+        return _quad_xyz(buf, items, n, x.offset)
+    raw = items.copy()
     xyz = raw.view(np.float32).reshape(n, 3)
-    lo, hi = xyz_bounds(xyz)
-    if np.isfinite(lo).all() and np.isfinite(hi).all():
-        return xyz, None, (lo, hi)
-    finite = np.isfinite(xyz)
-    # Column ANDs and compaction of the 12-byte items: ~8x faster than all(axis=1) and row indexing.
-    valid: npt.NDArray[np.bool_] = finite[:, 0] & finite[:, 1] & finite[:, 2]
+    finite: npt.NDArray[np.bool_] | None = None
+    if dense_hint:
+        lo, hi = xyz_bounds(xyz)
+        if np.isfinite(lo).all() and np.isfinite(hi).all():
+            return xyz, None, (lo, hi)
+    else:
+        finite = np.isfinite(xyz.reshape(-1))
+        if finite.all():
+            return xyz, None, xyz_bounds(xyz)
+    if finite is None:
+        finite = np.isfinite(xyz.reshape(-1))
+    # The coordinates that are not finite (from one flat pass) mark their points invalid: several
+    # times faster than AND-ing the three strided columns of a (n, 3) mask. Then the 12-byte items
+    # of the valid points are compacted (~8x faster than row indexing a float32 (n, 3) array).
+    valid = np.ones(n, dtype=np.bool_)
+    valid[np.flatnonzero(~finite) // 3] = False
     kept = raw[valid].view(np.float32).reshape(-1, 3)
+    return kept, valid, (xyz_bounds(kept) if kept.shape[0] else None)
+
+
+_QUAD_STEP: Final = 16
+
+
+def _quad_xyz(buf: npt.NDArray[np.uint8], items: npt.NDArray[Any], n: int, x_offset: int
+              ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.bool_] | None, Bounds | None]:
+    """:func:`_packed_xyz` for 16-byte points of four float32 slots, x, y, z among them.
+
+    The four slots of every point are tested in one flat pass over the message buffer and their
+    flags read as one uint32 per point, so the valid points are known before anything is copied
+    and are copied once (instead of a copy, a test of the copy and a compaction: 10 to 15 % less
+    time for a cloud with invalid points).
+    """
+    flags = np.isfinite(buf[: _QUAD_STEP * n].view(np.float32)).view("<u4")
+    want = 0x010101 << (2 * x_offset)  # one flag byte per slot, x's first; little-endian words
+    valid: npt.NDArray[np.bool_] = (flags & want) == want
+    if valid.all():
+        xyz = items.copy().view(np.float32).reshape(n, 3)
+        return xyz, None, xyz_bounds(xyz)
+    kept = items[valid].view(np.float32).reshape(-1, 3)
     return kept, valid, (xyz_bounds(kept) if kept.shape[0] else None)
 
 
@@ -213,6 +261,7 @@ def pointcloud_from_buffer(
     header_stamp_ns: int = 0,
     frame_id: str = "",
     extra_fields: bool = True,
+    is_dense: bool = True,
 ) -> PointCloud:
     """Decode a PointCloud2 point buffer described by plain parameters.
 
@@ -222,6 +271,9 @@ def pointcloud_from_buffer(
     UINT8 ``r``, ``g``, ``b`` fields, and every other field in native byte order, shape (n_valid,)
     or (n_valid, count); ``extra_fields=False`` decodes xyz only and leaves ``fields`` empty. All
     arrays are copies: ``data`` may be reused.
+
+    ``is_dense`` is the message's flag; it only decides which check runs first (see
+    :func:`_packed_xyz`), NaN and inf points are dropped whatever it says.
 
     ``row_step`` is used only when ``height > 1`` (some writers leave it wrong for unorganised
     clouds). PointField ``count`` 0 is read as 1; fields with an unknown datatype, or reaching past
@@ -274,7 +326,7 @@ def pointcloud_from_buffer(
 
     mask: npt.NDArray[np.bool_] | None
     bounds: Bounds | None = None
-    fast = _packed_xyz(layout, buf, n, point_step, height == 1 or row_step == row_bytes)
+    fast = _packed_xyz(layout, buf, n, point_step, height == 1 or row_step == row_bytes, is_dense)
     if fast is not None:
         xyz, mask, bounds = fast
         n_valid = xyz.shape[0]
@@ -350,6 +402,7 @@ def pointcloud_from_ros(msg: Any, *, extra_fields: bool = True) -> PointCloud:
         header_stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
         frame_id=str(msg.header.frame_id),
         extra_fields=extra_fields,
+        is_dense=bool(msg.is_dense),
     )
 
 

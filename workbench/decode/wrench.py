@@ -66,6 +66,12 @@ def decode_wrench_batch(payloads: Sequence[bytes], encoding: str) -> WrenchBatch
     n = len(payloads)
     if n == 0:
         return WrenchBatch(np.zeros(0, np.int64), [], np.zeros((0, 6)))
+    if len(set(map(len, payloads))) == 1:
+        # The usual stream: one length and one frame id, parsed as one block of rows.
+        block = np.frombuffer(b"".join(payloads), np.uint8).reshape(n, len(payloads[0]))
+        whole = _parse_rows(block, encoding)
+        if whole is not None:
+            return WrenchBatch(whole[0], [whole[1]] * n, whole[2])
     stamps = np.empty(n, np.int64)
     values = np.empty((n, 6), np.float64)
     frames: list[str] = [""] * n

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bz2
 from collections.abc import Callable
+from typing import TypeAlias
 
 import lz4.frame
 import zstandard
@@ -13,6 +14,9 @@ __all__ = ["ZSTD_MAGIC", "decompress", "decompress_partial", "zstd_decompress"]
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 
 _PIECE = 1 << 16
+
+Buffer: TypeAlias = bytes | memoryview
+"""Compressed or decompressed data: ``bytes``, or a ``memoryview`` of a larger buffer (no copy)."""
 
 
 def zstd_decompress(data: bytes | memoryview, size: int = 0) -> bytes:
@@ -24,19 +28,19 @@ def zstd_decompress(data: bytes | memoryview, size: int = 0) -> bytes:
         return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(bytes(data)))
 
 
-def _plain(data: bytes, size: int) -> bytes:  # noqa: ARG001 - same signature as the codecs
+def _plain(data: Buffer, size: int) -> Buffer:  # noqa: ARG001 - same signature as the codecs
     return data
 
 
-def _bz2(data: bytes, size: int) -> bytes:  # noqa: ARG001
+def _bz2(data: Buffer, size: int) -> Buffer:  # noqa: ARG001
     return bz2.decompress(data)
 
 
-def _lz4(data: bytes, size: int) -> bytes:  # noqa: ARG001
+def _lz4(data: Buffer, size: int) -> Buffer:  # noqa: ARG001
     return bytes(lz4.frame.decompress(data))
 
 
-_CODECS: dict[str, Callable[[bytes, int], bytes]] = {
+_CODECS: dict[str, Callable[[Buffer, int], Buffer]] = {
     "": _plain,
     "none": _plain,
     "bz2": _bz2,
@@ -45,9 +49,10 @@ _CODECS: dict[str, Callable[[bytes, int], bytes]] = {
 }
 
 
-def decompress(codec: str, data: bytes, size: int = 0) -> bytes:
+def decompress(codec: str, data: Buffer, size: int = 0) -> Buffer:
     """Decompress ``data`` written with ``codec`` ('' / 'none', 'bz2', 'lz4', 'zstd').
 
+    Uncompressed data is returned as it is (a ``memoryview`` stays one: no copy).
     Raises ValueError for an unknown codec and the codec's own error for damaged data.
     """
     try:
@@ -62,7 +67,7 @@ class _Stream:
     """A streaming decompressor: ``feed`` returns the output the input so far allows."""
 
     def __init__(self, codec: str) -> None:
-        self._feed: Callable[[bytes], bytes]
+        self._feed: Callable[[Buffer], bytes]
         if codec == "bz2":
             self._feed = bz2.BZ2Decompressor().decompress
         elif codec == "lz4":
@@ -73,11 +78,11 @@ class _Stream:
             msg = f"compression {codec!r} is not supported (none, bz2, lz4, zstd)"
             raise ValueError(msg)
 
-    def feed(self, data: bytes) -> bytes:
+    def feed(self, data: Buffer) -> bytes:
         return bytes(self._feed(data))
 
 
-def decompress_partial(codec: str, data: bytes) -> bytes:
+def decompress_partial(codec: str, data: Buffer) -> Buffer:
     """Decompress as much of a truncated or damaged ``data`` as possible; never raises for bad data.
 
     The result is a prefix of what the intact stream would give (possibly empty).

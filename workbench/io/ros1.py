@@ -94,6 +94,11 @@ def _text(value: bytes | None) -> str:
     return value.decode("utf-8", "replace") if value else ""
 
 
+def _as_bytes(data: bytes | memoryview) -> bytes:
+    """``data`` as bytes (the codecs return bytes for bytes input: no copy then)."""
+    return data if isinstance(data, bytes) else bytes(data)
+
+
 def _scan(buf: bytes, wanted: Mapping[int, object] | None,
           connections: dict[int, Connection] | None) -> tuple[_Found, bool]:
     """Messages in the chunk records ``buf`` (only connections in ``wanted`` unless None).
@@ -271,10 +276,10 @@ class Ros1Reader(BagReader):
         data = os.pread(self._fd, available, chunk.data_pos)
         if len(data) == chunk.data_len:
             try:
-                return decompress(chunk.compression, data, chunk.size), True
+                return _as_bytes(decompress(chunk.compression, data, chunk.size)), True
             except _CODEC_ERRORS:
                 pass
-        return decompress_partial(chunk.compression, data), False
+        return _as_bytes(decompress_partial(chunk.compression, data)), False
 
     def _recover(self, reason: str, pos: int | None) -> None:
         """Scan records sequentially from ``pos`` to find connections and chunks."""

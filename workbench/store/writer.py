@@ -1,8 +1,10 @@
 """Writing one unit (a run, or a run's features under one config) with an atomic commit.
 
 Rows are streamed to one Parquet file per table in ``staging/<stem>/`` and buffered only up to a row
-group, so memory stays bounded whatever the size of the input. :meth:`RunWriter.commit` makes the
-unit visible in one rename; until then (and after an abort, a crash or a SIGKILL) nothing of it is.
+group, so memory stays bounded whatever the size of the input. Row groups are encoded and written by
+a helper thread (Arrow releases the GIL meanwhile), one at a time, so the caller goes on producing
+rows on the other core. :meth:`RunWriter.commit` makes the unit visible in one rename; until then
+(and after an abort, a crash or a SIGKILL) nothing of it is.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import contextlib
 import json
 import os
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -36,15 +39,34 @@ ROW_GROUP_BYTES: Final = 32 * 1024 * 1024
 MANIFEST_FORMAT: Final = "workbench-run"
 
 
+class _Background:
+    """The helper thread that encodes and writes row groups, started on first use."""
+
+    def __init__(self) -> None:
+        self._pool: ThreadPoolExecutor | None = None
+
+    def submit(self, writer: pq.ParquetWriter, data: pa.Table) -> Future[None]:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="workbench-parquet")
+        return self._pool.submit(writer.write_table, data, row_group_size=ROW_GROUP_ROWS)
+
+    def shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+
 @dataclass
 class _TableSink:
     schema: TableSchema
     path: Path
+    background: _Background
     writer: pq.ParquetWriter | None = None
     pending: list[pa.Table] = field(default_factory=list)
     pending_rows: int = 0
     pending_bytes: int = 0
     rows: int = 0
+    writing: Future[None] | None = None
 
     def add(self, data: pa.Table) -> None:
         self.pending.append(data)
@@ -62,21 +84,33 @@ class _TableSink:
             )
         return self.writer
 
+    def _wait(self) -> None:
+        """Wait for the row groups in flight; raises what writing them raised (OSError: disk full)."""
+        if self.writing is not None:
+            writing, self.writing = self.writing, None
+            writing.result()
+
     def flush(self) -> None:
+        """Hand the pending rows to the helper thread (after the previous batch of this table is on disk:
+        that keeps the row order and at most two batches in memory)."""
         writer = self._open()
         if self.pending:
             data = pa.concat_tables(self.pending) if len(self.pending) > 1 else self.pending[0]
             self.pending, self.pending_rows, self.pending_bytes = [], 0, 0
-            writer.write_table(data, row_group_size=ROW_GROUP_ROWS)
+            self._wait()
+            self.writing = self.background.submit(writer, data)
 
     def close(self) -> None:
         self.flush()
+        self._wait()
         if self.writer is not None:
             self.writer.close()
             self.writer = None
 
     def discard(self) -> None:
         self.pending = []
+        with contextlib.suppress(OSError, pa.ArrowException):
+            self._wait()
         if self.writer is not None:
             with contextlib.suppress(OSError, pa.ArrowException):
                 self.writer.close()  # the staging directory is removed next
@@ -138,6 +172,7 @@ class RunWriter:
         self.force = force
         self._staging = layout.staging_path(root, self.stem)
         self._sinks: dict[str, _TableSink] = {}
+        self._background = _Background()
         self._provenance: dict[str, object] = {}
         self._closed = False
         self.committed = False
@@ -195,7 +230,7 @@ class RunWriter:
         data = to_table(schema, columns, fill=fill)
         sink = self._sinks.get(table)
         if sink is None:
-            sink = _TableSink(schema, layout.table_file(self._staging, table))
+            sink = _TableSink(schema, layout.table_file(self._staging, table), self._background)
             self._sinks[table] = sink
         try:
             sink.add(data)
@@ -261,11 +296,15 @@ class RunWriter:
         tables: dict[str, dict[str, object]] = {}
         schemas = (tables_in_scope(self.scope) if self.scope == "run"
                    else [TABLES[name] for name in sorted(self._sinks)])
+        sinks = []
         for schema in schemas:
             sink = self._sinks.get(schema.name)
             if sink is None:
-                sink = _TableSink(schema, layout.table_file(self._staging, schema.name))
+                sink = _TableSink(schema, layout.table_file(self._staging, schema.name), self._background)
                 self._sinks[schema.name] = sink
+            sink.flush()  # every table's last rows are queued before the first file is closed
+            sinks.append(sink)
+        for schema, sink in zip(schemas, sinks, strict=True):
             sink.close()
             fsync_file(sink.path)
             tables[schema.name] = {"file": sink.path.name, "rows": sink.rows, "table_version": schema.version}
@@ -308,6 +347,7 @@ class RunWriter:
     def _close(self) -> None:
         self._closed = True
         self._sinks.clear()
+        self._background.shutdown()
         if not self.already_committed:
             remove_tree(self._staging)
         self._lock.release()
