@@ -11,12 +11,16 @@ from workbench.analysis import (
     DEFAULT_FEATURES,
     ESTIMATORS,
     FEATURE_COLUMNS,
+    VIF_COLLINEAR,
     FitConfig,
+    Matrices,
     coefficients,
+    fit_and_evaluate,
     fit_estimator,
     predict_normal,
     regression_metrics,
     split_indices,
+    variance_inflation,
 )
 from workbench.core.errors import ConfigError
 
@@ -82,3 +86,25 @@ def test_estimators_are_listed_and_an_unknown_name_is_a_config_error() -> None:
         FitConfig(estimator="random_forest")
     with pytest.raises(ConfigError, match="unknown feature 'mass_kg'"):
         FitConfig(features=("volume_m3", "mass_kg"))
+
+
+def test_the_variance_inflation_factor_flags_a_feature_that_others_explain() -> None:
+    rng = np.random.default_rng(7)
+    a, b = rng.normal(size=(2, 5000))
+    c = a + b + rng.normal(scale=0.1, size=5000)  # nearly a + b, like volume and the box dimensions
+    vif = variance_inflation(np.column_stack([a, b, c, rng.normal(size=5000)]))
+    assert vif[3] == pytest.approx(1.0, abs=0.01)  # independent of the rest
+    assert min(vif[:3]) > VIF_COLLINEAR
+    assert np.isinf(variance_inflation(np.column_stack([a, 2 * a]))).all()
+    assert variance_inflation(np.column_stack([a, np.ones(5000)]))[1] == np.inf  # constant
+    assert variance_inflation(a[:, None]).tolist() == [1.0]
+
+
+def test_a_fit_reports_each_coefficient_s_vif() -> None:
+    x, y, g = _rows(600, 5)
+    data = Matrices(x, y, g.astype(np.int64), np.ones(len(y), dtype=bool))
+    _, ev = fit_and_evaluate(data, FitConfig())
+    vifs = {n: c.vif for n, c in ev.coefficients.items()}
+    assert set(vifs) == set(DEFAULT_FEATURES)
+    np.testing.assert_allclose(list(vifs.values()), variance_inflation(x))
+    assert ev.as_dict()["coefficients"]["volume_m3"]["vif"] == pytest.approx(vifs["volume_m3"])

@@ -31,7 +31,7 @@ def test_the_json_record_has_the_headline_metrics_and_every_coefficient() -> Non
     assert doc["split"] == "run"
     assert doc["n_train"] + doc["n_test"] == 480
     assert set(doc["coefficients"]) == set(DEFAULT_FEATURES)
-    assert set(doc["coefficients"]["volume_m3"]) == {"coef", "std", "coef_original", "std_original"}
+    assert set(doc["coefficients"]["volume_m3"]) == {"coef", "std", "coef_original", "std_original", "vif"}
     assert set(doc["splits"]) == {"run", "random"}
     assert doc["splits"]["run"]["shared_runs"] == 0
     assert doc["splits"]["random"]["shared_runs"] > 0

@@ -110,6 +110,12 @@ def test_the_coefficient_csv_holds_the_model_files_coefficients(known_store, tmp
         assert float(rows[name]["coef"]) == c["coef"]
         assert float(rows[name]["std"]) == c["std"]
         assert float(rows[name]["coef_original"]) == c["coef_original"]
+        assert float(rows[name]["vif"]) == c["vif"]
+        assert rows[name]["collinear"] == str(c["vif"] > 10)
+    collinear = [n for n, c in coefs.items() if c["vif"] > 10]
+    caption = result.context.section("dependency").caption
+    assert ("Hatched bars: collinear" in caption) == bool(collinear)
+    assert all(n in caption for n in collinear)
     quality = result.context.section("quality")
     assert quality.missing is None
     metrics = quality.table("metrics").records()

@@ -156,3 +156,16 @@ def test_features_command_computes_features_for_runs_ingested_without_them(
     bad = run("features", "--store", str(store), "--profile", "nope")
     assert bad.returncode == 2
     assert "study-code" in bad.stderr
+
+
+def test_fit_output_names_the_collinear_features_whose_signs_mean_nothing_alone() -> None:
+    from workbench.cli.cmd_model import collinearity_note
+
+    coefs = {"cx": {"coef": 0.5, "vif": 1.2}, "dx": {"coef": 6.4, "vif": 31.0},
+             "volume_m3": {"coef": -9.2, "vif": 1e15}, "old_model": {"coef": 1.0, "vif": None}}
+    note = collinearity_note(coefs)
+    assert "dx 31" in note
+    assert "volume_m3 inf" in note  # exactly collinear (stored as 1e15: JSON has no inf)
+    assert "cx" not in note
+    assert "old_model" not in note
+    assert collinearity_note({"cx": {"coef": 0.5, "vif": 1.2}}) == ""

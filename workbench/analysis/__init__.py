@@ -20,12 +20,14 @@ from workbench.analysis.dataset import (
 )
 from workbench.analysis.estimators import (
     ESTIMATORS,
+    VIF_COLLINEAR,
     Coefficient,
     EstimatorSpec,
     coefficients,
     fit_estimator,
     make_estimator,
     predict_normal,
+    variance_inflation,
 )
 from workbench.analysis.evaluate import (
     CvResult,
@@ -68,6 +70,7 @@ __all__ = [
     "MODEL_FORMAT",
     "MODEL_FORMAT_VERSION",
     "PREDICTION_COLUMNS",
+    "VIF_COLLINEAR",
     "Z68",
     "Z95",
     "Coefficient",
@@ -112,4 +115,5 @@ __all__ = [
     "score",
     "split_indices",
     "truth_sidecar",
+    "variance_inflation",
 ]

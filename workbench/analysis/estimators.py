@@ -8,6 +8,7 @@ that includes the noise, so the predictive intervals can be checked against held
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Final
@@ -18,8 +19,8 @@ import numpy.typing as npt
 from workbench.analysis.config import FitConfig
 from workbench.core.errors import AnalysisError
 
-__all__ = ["ESTIMATORS", "Coefficient", "EstimatorSpec", "coefficients", "fit_estimator", "make_estimator",
-           "predict_normal"]
+__all__ = ["ESTIMATORS", "VIF_COLLINEAR", "Coefficient", "EstimatorSpec", "coefficients", "fit_estimator",
+           "make_estimator", "predict_normal", "variance_inflation"]
 
 FloatArray = npt.NDArray[np.float64]
 _BATCH: Final = 65_536
@@ -117,16 +118,51 @@ class Coefficient:
     The posterior treats rows as independent. Frames of one run share its label, so with F
     near-identical frames per run the honest spread is up to sqrt(F) times larger; the grouped
     cross-validation's fold-to-fold spread shows how much the fit really varies.
+
+    ``vif``: the feature's variance inflation factor over the training rows, 1 / (1 - R^2) of the
+    feature regressed on the others (:func:`variance_inflation`). Above :data:`VIF_COLLINEAR` the
+    feature is nearly a combination of others (volume and the box dimensions; theta and the normal):
+    the fit and its predictions stand, but how the effect is shared between those features, and so
+    the sign of each one's coefficient, is not determined by the data.
     """
 
     coef: float
     std: float
     coef_original: float
     std_original: float
+    vif: float = math.nan
 
     def as_dict(self) -> dict[str, float]:
         return {"coef": self.coef, "std": self.std, "coef_original": self.coef_original,
-                "std_original": self.std_original}
+                "std_original": self.std_original, "vif": self.vif}
+
+
+VIF_COLLINEAR: Final = 10.0
+"""Variance inflation factor above which a coefficient is flagged as not interpretable alone."""
+
+
+def variance_inflation(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Variance inflation factor of each column of ``x`` (n, p): the diagonal of the inverse of the
+    columns' correlation matrix; inf for a column that is an exact combination of others (or
+    constant), 1 when p = 1."""
+    x = np.asarray(x, dtype=np.float64)
+    p = x.shape[1]
+    if p == 1:
+        return np.ones(1)
+    sd = x.std(axis=0)
+    out = np.full(p, np.inf)
+    ok = sd > 0
+    if ok.sum() >= 2:
+        corr = np.corrcoef(x[:, ok], rowvar=False)
+        try:
+            inv = np.linalg.inv(corr)
+            vals = np.diag(inv)
+            out[ok] = np.where(np.isfinite(vals) & (vals > 0), vals, np.inf)
+        except np.linalg.LinAlgError:
+            pass
+    elif ok.sum() == 1:
+        out[ok] = 1.0
+    return out
 
 
 def coefficients(pipeline: Any, features: Sequence[str]) -> tuple[dict[str, Coefficient], float | None]:

@@ -8,6 +8,7 @@ model's coefficients.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -17,7 +18,13 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.analysis.config import FitConfig, SplitKind
-from workbench.analysis.estimators import Coefficient, coefficients, fit_estimator, predict_normal
+from workbench.analysis.estimators import (
+    Coefficient,
+    coefficients,
+    fit_estimator,
+    predict_normal,
+    variance_inflation,
+)
 from workbench.analysis.matrix import Matrices
 from workbench.analysis.metrics import decision_metrics, p_pushable, regression_metrics
 from workbench.analysis.splits import grouped_folds, split_indices
@@ -107,6 +114,10 @@ class Evaluation:
         return out
 
 
+_VIF_CAP = 1e15
+"""Stands for an infinite variance inflation factor (an exactly collinear or constant feature)."""
+
+
 def _clean(v: Any) -> Any:
     """NaN and infinities become None (JSON has no NaN)."""
     if isinstance(v, float) and not math.isfinite(v):
@@ -165,6 +176,9 @@ def fit_and_evaluate(data: Matrices, config: FitConfig) -> tuple[Any, Evaluation
     cv = _cv(data, config)
     final = fit_estimator(config, data.x, data.y)
     coefs, intercept = coefficients(final, config.features)
+    if coefs:
+        vif = np.minimum(variance_inflation(data.x), _VIF_CAP)  # finite: JSON (the model file) has no inf
+        coefs = {name: dataclasses.replace(c, vif=float(vif[j])) for j, (name, c) in enumerate(coefs.items())}
     evaluation = Evaluation(config.estimator, tuple(config.features), config.split, splits, cv, coefs,
                             intercept, int(data.x.shape[0]), int(np.unique(data.groups).size),
                             data.n_dropped, config.delta_n)

@@ -19,6 +19,7 @@ import numpy as np
 import pyarrow as pa
 
 from workbench.analysis import (
+    VIF_COLLINEAR,
     PushabilityModel,
     build_dataset,
     fit_estimator,
@@ -395,9 +396,13 @@ def _dependency(env: _Env) -> Section:
             "bayesian_ridge model to see the dependency graph",
         )
     rows = [
-        {"feature": name, **{k: c.get(k) for k in ("coef", "std", "coef_original", "std_original")}}
+        {"feature": name, **{k: c.get(k) for k in ("coef", "std", "coef_original", "std_original", "vif")}}
         for name, c in coefs.items()
     ]
+    for r in rows:
+        vif = r.get("vif")
+        r["collinear"] = isinstance(vif, float) and vif > VIF_COLLINEAR
+    collinear = [str(r["feature"]) for r in rows if r["collinear"]]
     m = env.model.metrics
     caption = (
         f"Coefficients of model {env.model.model_id} ({env.model.estimator}), fitted on "
@@ -406,13 +411,21 @@ def _dependency(env: _Env) -> Section:
         "(N per standard deviation of the feature) with ±1 posterior standard deviation; the graph "
         "draws each feature → predicted f_max with width ∝ |coefficient| and colour by sign. "
         f"Intercept {m.get('intercept_n')} N. Original-unit coefficients are in the CSV."
+        + (
+            f" Hatched bars: collinear features (variance inflation factor > {VIF_COLLINEAR:.0f}: "
+            f"{', '.join(collinear)}); the model's predictions stand, but how the effect is shared "
+            "among them, and so each one's sign, is not determined by the data."
+            if collinear else ""
+        )
     )
     return Section(
         "dependency",
         caption,
         (
             DataTable.from_records(
-                "coefficients", ("feature", "coef", "std", "coef_original", "std_original"), rows
+                "coefficients",
+                ("feature", "coef", "std", "coef_original", "std_original", "vif", "collinear"),
+                rows,
             ),
         ),
     )

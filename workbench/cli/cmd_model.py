@@ -9,6 +9,7 @@ from __future__ import annotations
 import enum
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -142,6 +143,23 @@ def fit(
     return EXIT_OK
 
 
+def collinearity_note(coefs: Mapping[str, Any]) -> str:
+    """A warning line naming the features whose VIF exceeds the collinearity threshold ('' if none).
+
+    ``coefs`` maps feature names to :class:`~workbench.analysis.Coefficient` objects or to their
+    ``as_dict()`` form."""
+    from workbench.analysis import VIF_COLLINEAR
+
+    vifs = {name: (c.get("vif") if isinstance(c, Mapping) else getattr(c, "vif", None))
+            for name, c in coefs.items()}
+    high = [(n, float(v)) for n, v in vifs.items() if isinstance(v, float) and v > VIF_COLLINEAR]
+    if not high:
+        return ""
+    listed = ", ".join(f"{n} {v:.0f}" if v < 1e12 else f"{n} inf" for n, v in high)  # 1e15 stands for inf
+    return (f"  note: collinear features (VIF > {VIF_COLLINEAR:.0f}): {listed}; the fit and its predictions "
+            "stand, but how the effect is shared among them (each one's sign) is not determined")
+
+
 def _fit_text(res: FitResult) -> str:
     ev = res.evaluation
     lines = [f"{ev.estimator} on {ev.n_rows} frames of {ev.n_runs} runs ({ev.n_dropped_rows} rows with NaN "
@@ -158,7 +176,10 @@ def _fit_text(res: FitResult) -> str:
                      f"MAE {cv.mean['mae']:.2f} N")
     for name, c in ev.coefficients.items():
         lines.append(f"  {name:12} {c.coef:+9.3f} +- {c.std:.3f} N/sd   ({c.coef_original:+.4g} +- "
-                     f"{c.std_original:.3g} N per unit)")
+                     f"{c.std_original:.3g} N per unit)   VIF {c.vif:.3g}")
+    note = collinearity_note(ev.coefficients)
+    if note:
+        lines.append(note)
     lines.append(f"model {res.model.model_id} written to {res.path}")
     return "\n".join(lines)
 

@@ -325,6 +325,11 @@ def demo(
         typer.echo("Standardised coefficients (N per std of the feature): " + ", ".join(
             f"{name} {c['coef']:+.2f}±{c['std']:.2f}" for name, c in coefs.items() if isinstance(c, dict)
             and isinstance(c.get("coef"), float)))
+        from workbench.cli.cmd_model import collinearity_note
+
+        note = collinearity_note(coefs)
+        if note:
+            typer.echo(note.strip())
     typer.echo(f"Model file: {res.model}")
     typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
     typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")

@@ -167,10 +167,15 @@ def _dependency(section: Section) -> list[ReportFigure]:
     names = [str(v) for v in t.column("feature")]
     coef = np.array(t.floats("coef"))
     std = np.array(t.floats("std"))
+    collinear = [bool(v) for v in t.column("collinear")] if "collinear" in t.columns else [False] * len(names)
     fig1 = _new(7.0, max(2.5, 0.32 * len(names) + 1.2))
     ax = fig1.subplots()
     y = np.arange(len(names))[::-1]
-    ax.barh(y, coef, xerr=std, color=[POSITIVE if c >= 0 else NEGATIVE for c in coef], capsize=3)
+    bars = ax.barh(y, coef, xerr=std, color=[POSITIVE if c >= 0 else NEGATIVE for c in coef], capsize=3)
+    for bar, flagged in zip(bars, collinear, strict=True):
+        if flagged:  # collinear: the sign of this one coefficient is not determined by the data
+            bar.set_hatch("///")
+            bar.set_edgecolor("black")
     ax.set_yticks(y, names)
     ax.axvline(0.0, color="black", linewidth=0.8)
     ax.set_xlabel("standardised coefficient (N per feature std), ± posterior std")
