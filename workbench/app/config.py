@@ -45,7 +45,8 @@ class IngestConfig:
     mean). The merge is off by default: it costs about 0.3 ms a frame, a sixth of an uncompressed
     bag's ingest time, and the thinned copy already serves the top and side views.
     ``batch_rows`` sets how much is buffered before it is written: wrench rows per batch (frames: a
-    quarter of it; viewing-copy points: 100 times it, about 24 MB). The first write opens the run
+    quarter of it; viewing-copy points: at most 100 times it, about 24 MB, and about a row group at a
+    time once the run id is known). The first write opens the run
     and waits for the input's content hash, which is computed in a background thread meanwhile.
     """
 

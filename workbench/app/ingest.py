@@ -8,7 +8,6 @@ commits atomically; damaged inputs are read as far as possible and flagged.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -499,7 +498,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         "features_config_hash": [None if features is None else features.key],
     })
     writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
-                          versions=_versions())
+                          versions=package_versions())
     writer.commit()
     if features is not None:
         features.finish({"source_path": str(path.resolve())})
@@ -508,16 +507,6 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
                         n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0,
                         features.n_obstacles if features is not None else None,
                         features.seconds if features is not None else 0.0)
-
-
-@functools.cache
-def _cached_versions() -> tuple[tuple[str, str], ...]:
-    return tuple(package_versions().items())
-
-
-def _versions() -> dict[str, str]:
-    """:func:`package_versions`, read once per process (reading package metadata takes ~4 ms)."""
-    return dict(_cached_versions())
 
 
 _CLOUD_FLUSH_POINTS = 250_000

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import os
 from dataclasses import dataclass
@@ -55,11 +56,17 @@ def input_files(path: Path) -> InputFiles:
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of the workbench and the libraries whose behaviour shapes its results."""
+    """Versions of the workbench and the libraries whose behaviour shapes its results (read from the
+    package metadata once per process: it takes a few milliseconds, once per stored run otherwise)."""
+    return dict(_package_versions())
+
+
+@functools.cache
+def _package_versions() -> tuple[tuple[str, str], ...]:
     out = {"workbench": __version__}
     for dist in ("rosbags", "mcap", "numpy", "pyarrow", "duckdb", "open3d", "scikit-learn", "mujoco"):
         try:
             out[dist] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
             continue
-    return out
+    return tuple(out.items())
