@@ -45,3 +45,28 @@ def test_the_demo_simulates_ingests_and_summarises(tmp_path: Path) -> None:
     assert res.n_labelled == 3
     assert res.model is not None
     assert res.model.is_file()
+    # run again: the campaign and the store are reused (nothing simulated or ingested again)
+    again = run_demo(3, tmp_path / "demo", jobs=1)
+    assert [r.status for r in again.ingest_results] == ["exists"] * 3
+    assert again.bags == res.bags
+
+
+def test_an_old_demo_of_another_campaign_is_refused_with_a_hint_and_replaced_with_fresh(
+        tmp_path: Path) -> None:
+    from workbench.core import SimError
+
+    out = tmp_path / "demo"
+    simulate(1, out / "bags", "ros2-mcap", 5, SimConfig(), 1)  # an older demo: another seed
+    (out / "store").mkdir()
+    Store.open(out / "store", create=True)
+    with pytest.raises(SimError, match=r"holds another campaign .*workbench demo --fresh"):
+        run_demo(2, out, jobs=1)
+    res = run_demo(2, out, jobs=1, fresh=True)  # the fit needs two runs
+    assert [r.status for r in res.ingest_results] == ["ingested"] * 2
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "bags").mkdir()
+    (mine / "bags" / "notes.txt").write_text("not a campaign")
+    with pytest.raises(SimError, match="not a simulated campaign"):
+        run_demo(1, mine, jobs=1, fresh=True)
+    assert (mine / "bags" / "notes.txt").is_file()

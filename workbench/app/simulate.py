@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,10 +22,10 @@ from workbench.app.label import import_labels
 from workbench.app.model import ModelSetup, fit_model
 from workbench.app.perception import PerceptionConfig
 from workbench.app.report import make_report
-from workbench.core import load_config
+from workbench.core import SimError, load_config
 from workbench.features import PushConfig
-from workbench.sim import BagFormatName, SimConfig, simulate_campaign, truth_path
-from workbench.store import Store
+from workbench.sim import CAMPAIGN_FILE, BagFormatName, SimConfig, simulate_campaign, truth_path
+from workbench.store import STORE_FILE, Store
 
 __all__ = ["DemoResult", "load_sim_config", "run_demo", "simulate"]
 
@@ -78,18 +79,41 @@ def write_truth_labels(results: list[IngestResult], out: Path) -> int:
     return len(rows)
 
 
-def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2,
+def _remove_old_demo(bags_dir: Path, store_dir: Path) -> None:
+    """Delete a previous demo's bags and store, refusing folders that are not what a demo writes."""
+    if bags_dir.exists() and any(bags_dir.iterdir()) and not (bags_dir / CAMPAIGN_FILE).is_file():
+        raise SimError(f"{bags_dir}: not a simulated campaign (no {CAMPAIGN_FILE}); not removing it")
+    if store_dir.exists() and any(store_dir.iterdir()) and not (store_dir / STORE_FILE).is_file():
+        raise SimError(f"{store_dir}: not a workbench store (no {STORE_FILE}); not removing it")
+    for folder in (bags_dir, store_dir):
+        if folder.exists():
+            shutil.rmtree(folder)
+
+
+def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh: bool = False,
              on_stage: Callable[[str], None] | None = None,
              on_done: Callable[[int, Path], None] | None = None) -> DemoResult:
     """Simulate ``n_runs`` experiments to ``out_dir/bags``, ingest them into ``out_dir/store``
     (perception features and push events included), import the simulator's ground truth as labels,
-    fit the model to ``out_dir/model.pkl`` and render ``out_dir/report.html`` and ``report.pdf``."""
+    fit the model to ``out_dir/model.pkl`` and render ``out_dir/report.html`` and ``report.pdf``.
+
+    A folder holding the same campaign is reused (nothing is simulated or ingested again); with
+    ``fresh`` a previous demo's bags and store are deleted first (needed when the campaign differs,
+    e.g. after an upgrade changed the simulator's config)."""
     say = on_stage or (lambda _s: None)
     stage_s: dict[str, float] = {}
     bags_dir, store_dir = out_dir / "bags", out_dir / "store"
+    if fresh:
+        say(f"removing the previous demo's bags and store in {out_dir}")
+        _remove_old_demo(bags_dir, store_dir)
     t = time.perf_counter()
     say(f"simulating {n_runs} pushing experiments into {bags_dir}")
-    bags = simulate(n_runs, bags_dir, "ros2-mcap", seed, SimConfig(), jobs, on_done=on_done)
+    try:
+        bags = simulate(n_runs, bags_dir, "ros2-mcap", seed, SimConfig(), jobs, on_done=on_done)
+    except SimError as err:
+        if "another campaign" not in str(err):
+            raise
+        raise SimError(f"{err} (workbench demo --fresh replaces an old demo)") from err
     stage_s["simulate"] = time.perf_counter() - t
     t = time.perf_counter()
     say(f"ingesting {len(bags)} bags into {store_dir}")

@@ -304,12 +304,15 @@ def demo(
     out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("reports/demo"),
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 2,
     seed: Annotated[int, typer.Option("--seed", help="Campaign seed.")] = 0,
+    fresh: Annotated[bool, typer.Option("--fresh", help="Delete a previous demo's bags and store first "
+                                                       "(a folder with the same campaign is reused).")]
+    = False,
 ) -> int:
     """The main job on built-in data: simulate a campaign, ingest it, label it from the simulator's
     truth, fit the model and render the report."""
     from workbench.app.simulate import run_demo
 
-    res = run_demo(runs_, out, seed=seed, jobs=jobs, on_stage=lambda s: typer.echo(f"== {s}"))
+    res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh, on_stage=lambda s: typer.echo(f"== {s}"))
     for r in res.ingest_results:
         typer.echo(_status_line(r))
     import pyarrow as pa

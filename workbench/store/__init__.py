@@ -33,6 +33,7 @@ from workbench.store.labels import (
     label_view_schema,
     labels_document,
 )
+from workbench.store.layout import STORE_FILE
 from workbench.store.schemas import (
     STORE_SCHEMA_VERSION,
     TABLES,
@@ -48,6 +49,7 @@ from workbench.store.writer import RunWriter
 __all__ = [
     "LABELS_SCHEMA_VERSION",
     "LABEL_FIELDS",
+    "STORE_FILE",
     "STORE_SCHEMA_VERSION",
     "TABLES",
     "Column",
