@@ -19,7 +19,7 @@ PUSH_HASH = config_hash(DatasetConfig().push)
 CLOUD_TOPIC = "/camera/points"
 WRENCH_TOPIC = "/ft_sensor/wrench"
 
-LAW: Mapping[str, float] = {"volume_m3": 900.0, "shape_score": 30.0, "slope_rad": 25.0, "cx": -1.5}
+LAW: Mapping[str, float] = {"volume_m3": 900.0, "shape_score": 30.0, "theta_rad": 25.0, "cx": -1.5}
 """Coefficients (N per unit) of the synthetic law f_max = INTERCEPT + sum(LAW[k] * feature_k) + noise."""
 INTERCEPT_N = 4.0
 

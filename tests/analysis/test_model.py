@@ -99,6 +99,6 @@ def test_features_of_another_feature_config_are_refused() -> None:
     check_features(model, "f0f0f0f0f0f0f0f0")
     with pytest.raises(AnalysisError, match="trained on config 'f0f0f0f0f0f0f0f0'"):
         check_features(model, "1111111111111111", ["run-x"])
-    with pytest.raises(AnalysisError, match="takes 13 features"):
+    with pytest.raises(AnalysisError, match=f"takes {len(DEFAULT_FEATURES)} features"):
         model.predict(x[:, :3])
     assert replace(model, model_id="x").model_id == "x"

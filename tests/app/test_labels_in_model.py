@@ -20,7 +20,7 @@ from workbench.sim import SimConfig
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("labelled")
-    bags = simulate(18, out / "bags", "ros2-mcap", 1, SimConfig(), 2)
+    bags = simulate(36, out / "bags", "ros2-mcap", 1, SimConfig(), 2)
     results = ingest(bags, out / "store", IngestConfig(), jobs=2, perception=PerceptionConfig(),
                      push=PushConfig())
     from workbench.app.label import import_labels
@@ -47,17 +47,27 @@ def test_a_run_labelled_invalid_drops_out_of_the_dataset_and_the_fit(store: Path
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="issue 6 open: a linear model of f_max, which saturates at the 20 N arm limit, "
-                          "splits rock size between volume and every other size proxy (box dimensions, "
-                          "and the approach distance, since the far side of a rock is hidden from afar): "
-                          "this 18-run campaign gives volume -13.3, dz +9.1, theta -0.2, cx +1.0 N per std",
-                   strict=False)
 def test_on_a_simulated_campaign_volume_and_slope_push_the_force_up_more_than_position(
         store: Path, tmp_path: Path) -> None:
+    # the default model: held rocks as lower bounds, rock size entered once (as volume)
     coefs = fit_model(store, ModelSetup(), tmp_path / "m.pkl").evaluation.as_dict()["coefficients"]
-    # slope signed along the approach (uphill positive): theta - pi/2 (slope_rad is the unsigned tilt)
+    # slope signed along the approach (uphill positive) is theta - pi/2 (slope_rad is the unsigned tilt)
     volume, slope = coefs["volume_m3"]["coef"], coefs["theta_rad"]["coef"]
-    position = max(abs(coefs[c]["coef"]) for c in ("cx", "cy") if c in coefs)
+    position = max(abs(coefs[c]["coef"]) for c in ("cx", "cy"))
     assert volume > 0
     assert slope > 0
     assert min(volume, slope) > position
+
+
+@pytest.mark.slow
+def test_reading_held_rocks_as_exact_forces_hides_the_volume_effect(store: Path, tmp_path: Path) -> None:
+    """Why the default is censored: the study's model as published (every peak an exact target)
+    sees the heavy rocks all at the 20 N limit and draws a far weaker volume effect; its
+    pushable decisions on held-out runs are worse."""
+    from workbench.analysis import FitConfig
+
+    censored = fit_model(store, ModelSetup(), tmp_path / "c.pkl").evaluation.as_dict()
+    exact = fit_model(store, ModelSetup(model=FitConfig(estimator="bayesian_ridge")),
+                      tmp_path / "e.pkl").evaluation.as_dict()
+    assert exact["coefficients"]["volume_m3"]["coef"] < 0.5 * censored["coefficients"]["volume_m3"]["coef"]
+    assert censored["cv"]["mean"]["accuracy"] > exact["cv"]["mean"]["accuracy"]

@@ -64,7 +64,8 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
     ingest(campaign, tmp_path / "s", IngestConfig(), jobs=2, perception=PerceptionConfig())
     store = Store.open(tmp_path / "s")
     rows = store.query(
-        "SELECT r.source_path, median(o.theta_rad) AS theta, median(o.volume_m3) AS volume "
+        "SELECT r.source_path, median(o.theta_rad) AS theta, median(o.volume_m3) AS volume, "
+        "median(o.theta_rad) FILTER (o.n_surface > 0) AS theta_surface "
         "FROM obstacles o JOIN runs r USING (run_id) WHERE o.is_target GROUP BY ALL").to_pylist()
     truth = {}
     for bag in campaign:
@@ -77,7 +78,8 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
         t = truth[Path(row["source_path"]).name.split(".")[0]]
         by_terrain[t["terrain"]].append(row["theta"])
         by_mass.append((t["mass_kg"], row["volume"]))
-        slopes.append((t["slope_rad"], row["theta"] - math.pi / 2))
+        if row["theta_surface"] is not None:  # frames with no surface points use the frame's ground normal
+            slopes.append((t["slope_rad"], row["theta_surface"] - math.pi / 2))
     assert len(rows) >= 16, "most runs have a target obstacle"
     mean = {k: sum(v) / len(v) for k, v in by_terrain.items()}
     assert mean["uphill"] > mean["flat"] > mean["downhill"]
@@ -90,6 +92,7 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
     # each run's perceived slope follows the simulator's. On this campaign the robust, growing surface
     # gives r = 0.999 and at most 0.9 degrees off; the plain plane through the 1.5 times footprint gave
     # r = 0.93 and up to 10.6 degrees off (small rocks seen from afar have a few dozen surface points)
+    assert len(slopes) >= 16
     true, seen = np.array(slopes).T
     assert np.corrcoef(true, seen)[0, 1] > 0.98
     assert np.max(np.abs(seen - true)) < math.radians(3.0)

@@ -46,7 +46,7 @@ def test_truth_replays_agree_on_moved_and_are_stored(campaign: Path) -> None:
 def test_cloud_twins_agree_on_moved(campaign: Path) -> None:
     # Every run whose cloud shows a target gets a twin that settles and replays (flat-bottomed hulls
     # used to chatter in place past the settle timeout); the smallest rock (6 x 7 x 10 cm, 0.5 kg) is
-    # not segmented in some runs of the simulator's 160 x 120 camera: those report no target.
+    # not segmented in some runs of the simulator's 200 x 170 camera: those report no target.
     outcomes = replay_runs(campaign, None, ReplayParams(), jobs=2)
     with_target = [o for o in outcomes if o.status != "no_target"]
     assert all(o.status == "ok" for o in with_target), [o.message for o in with_target]
@@ -89,7 +89,7 @@ def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
 def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud_twins(
         tmp_path_factory: pytest.TempPathFactory) -> None:
     out = tmp_path_factory.mktemp("slippery")
-    cfg = SimConfig(physics=PhysicsConfig(mu_static=0.45, mu_kinetic=0.375))  # the twin assumes 0.6
+    cfg = SimConfig(physics=PhysicsConfig(mu_static=0.3, mu_kinetic=0.225))  # the twin assumes 0.4
     bags = simulate(12, out / "bags", "ros2-mcap", 3, cfg, 2)
     ingest(bags, out / "store", IngestConfig(), jobs=2, perception=PerceptionConfig())
     by_run = {Path(str(r["source_path"])).name: str(r["run_id"])
@@ -100,6 +100,6 @@ def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud
                          max_evaluations=25)
     assert rep.held_out_source == "cloud"
     assert rep.result.objective < rep.result.initial_objective
-    assert rep.result.params.mu < 0.6  # towards the true 0.45 (within 15 % here; see issue 8's note)
+    assert rep.result.params.mu < 0.4  # towards the true 0.3 (see issue 8's note)
     assert rep.held_out_after < rep.held_out_before
     assert "mu = " in (out / "calibrated.toml").read_text()

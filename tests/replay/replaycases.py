@@ -12,8 +12,8 @@ from workbench.sim import ExperimentResult, PhysicsConfig, SimConfig, simulate_e
 
 @functools.lru_cache(maxsize=32)
 def experiment(index: int, mu: float = 0.6, seed: int = 0) -> ExperimentResult:
-    """Run ``index`` of a campaign with static friction ``mu`` (kinetic 5/6 of it)."""
-    cfg = SimConfig(physics=PhysicsConfig(mu_static=mu, mu_kinetic=mu * 5.0 / 6.0))
+    """Run ``index`` of a campaign with static friction ``mu`` (kinetic 3/4 of it, the twin's ratio)."""
+    cfg = SimConfig(physics=PhysicsConfig(mu_static=mu, mu_kinetic=mu * 0.75))
     return simulate_experiment(cfg, seed, index)
 
 

@@ -15,7 +15,7 @@ def test_calibration_recovers_mu_within_five_percent_and_improves_held_out_error
     res = calibrate(fit, ReplayParams(), ["mu"], xtol=0.002, max_evaluations=25)
     assert res.params.mu == pytest.approx(0.45, rel=0.05)
     assert res.objective < res.initial_objective
-    assert res.path[0].values["mu"] == pytest.approx(0.6)
+    assert res.path[0].values["mu"] == pytest.approx(ReplayParams().mu)  # starts at the nominal value
     before = mean_error([replay_case(c, ReplayParams()) for c in held])
     after = mean_error([replay_case(c, res.params) for c in held])
     assert after < before

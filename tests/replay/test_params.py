@@ -12,7 +12,7 @@ from workbench.replay import ReplayParams, load_params, params_hash, write_param
 
 def test_the_nominal_parameters_are_the_simulators_defaults() -> None:
     p = load_params(None)
-    assert (p.mu, p.mu_kinetic, p.tool_mu, p.kp) == pytest.approx((0.6, 0.5, 0.2, 1000.0))
+    assert (p.mu, p.mu_kinetic, p.tool_mu, p.kp) == pytest.approx((0.4, 0.3, 0.2, 1000.0))
 
 
 def test_a_written_parameter_file_reads_back_equal(tmp_path: Path) -> None:

@@ -9,8 +9,8 @@ TOML sections (all optional)::
     features_hash = "0123456789abcdef"
 
     [model]
-    estimator = "bayesian_ridge"
-    features = ["cx", "cy", "cz", "dx", "dy", "dz", "volume_m3", "shape_score", "theta_rad"]
+    estimator = "censored_bayes"
+    features = ["cx", "cy", "cz", "volume_m3", "shape_score", "theta_rad"]
     split = "run"
     delta_n = 20.0
 """
@@ -35,12 +35,15 @@ FEATURE_COLUMNS: Final[tuple[str, ...]] = (
 )
 """Numeric obstacle features the dataset carries (columns of the ``obstacles`` table)."""
 
-DEFAULT_FEATURES: Final[tuple[str, ...]] = (
-    "cx", "cy", "cz", "dx", "dy", "dz", "volume_m3", "shape_score", "nx", "ny", "nz", "theta_rad",
-    "slope_rad",
-)
-"""The study's model inputs: position, box dimensions, volume, shape, mean surface normal, theta,
-plus the ground slope."""
+DEFAULT_FEATURES: Final[tuple[str, ...]] = ("cx", "cy", "cz", "volume_m3", "shape_score", "theta_rad")
+"""The study's model inputs with rock size entered once: position, volume, shape and theta (the
+slope along the approach). The study's record also held the box dimensions, and the dataset has
+them with the mean surface normal and ``slope_rad``; add them in ``[model] features``. They are
+left out of the default because they are functions of the same few quantities: volume is their
+product (variance inflation 10 to 20 against them) and theta a function of the normal (about 1e5),
+so with them how the size or the slope effect is shared out, and the sign of volume's coefficient,
+is not determined by the data (measured: volume -6 and -8 N per sd on two of four 36-run simulated
+campaigns with the dimensions in, +41 to +74 on all four without)."""
 
 
 @dataclass(frozen=True)
@@ -72,17 +75,19 @@ _MODEL_CONSTRAINTS: dict[str, Interval | OneOf] = {
 class FitConfig:
     """The model and its evaluation.
 
-    ``estimator``: a name of :data:`workbench.analysis.ESTIMATORS` (``bayesian_ridge``, the study's,
-    or ``gaussian_process``). ``split``: the split whose metrics are the headline (``run``: grouped by
-    run, the default; ``random``: the study's frame shuffle, which leaks); both are always computed,
-    plus ``cv_folds``-fold grouped cross-validation (0 turns it off). ``test_size`` is a share of
-    frames (``random``) or of runs (``run``). ``delta_n``: the force limit; an obstacle is pushable
-    when P(f_max <= delta_n) >= ``p_min``. ``max_gp_samples``: the Gaussian process trains on at
-    most that many rows (drawn at random; its cost grows with the cube). The saved model is fitted
-    on every row of the dataset after the evaluation.
+    ``estimator``: a name of :data:`workbench.analysis.ESTIMATORS`: ``censored_bayes`` (the default: the
+    study's Bayesian linear model, with runs whose rock held as lower bounds of the force it needs),
+    ``bayesian_ridge`` (the study's, every peak an exact target) or ``gaussian_process``. ``split``: the
+    split whose metrics are the headline (``run``: grouped by run, the default; ``random``: the study's
+    frame shuffle, which leaks); both are always computed, plus ``cv_folds``-fold grouped
+    cross-validation (0 turns it off). ``test_size`` is a share of frames (``random``) or of runs
+    (``run``). ``delta_n``: the force limit; an obstacle is pushable when P(f_max <= delta_n) >=
+    ``p_min``. ``max_gp_samples``: the Gaussian process trains on at most that many rows (drawn at
+    random; its cost grows with the cube). The saved model is fitted on every row of the dataset after
+    the evaluation.
     """
 
-    estimator: str = "bayesian_ridge"
+    estimator: str = "censored_bayes"
     features: tuple[str, ...] = DEFAULT_FEATURES
     target: Target = "f_max_n"
     split: SplitKind = "run"

@@ -1,9 +1,12 @@
 """Regressors by name, each a scikit-learn Pipeline (StandardScaler, then the model) with a
 predictive normal distribution.
 
-``bayesian_ridge`` is the study's model; ``gaussian_process`` (an RBF kernel plus white noise on the
-standardised features) is the non-linear comparison. Both predict a mean and a standard deviation
-that includes the noise, so the predictive intervals can be checked against held-out runs.
+``censored_bayes`` (the default) is the study's Bayesian linear model with the runs where the rock
+held treated as lower bounds of the force it needs (:mod:`workbench.analysis.censored`);
+``bayesian_ridge`` is the study's model as published (every peak an exact target);
+``gaussian_process`` (an RBF kernel plus white noise on the standardised features) is the non-linear
+comparison. All predict a mean and a standard deviation that includes the noise, so the predictive
+intervals can be checked against held-out runs.
 """
 
 from __future__ import annotations
@@ -29,13 +32,15 @@ _BATCH: Final = 65_536
 @dataclass(frozen=True)
 class EstimatorSpec:
     """A regressor the fit can use: ``build(config)`` returns an unfitted Pipeline; ``linear`` says
-    whether it has coefficients; ``max_rows(config)`` caps the training rows (None: all)."""
+    whether it has coefficients; ``max_rows(config)`` caps the training rows (None: all);
+    ``censored``: its model takes ``censored=`` in ``fit`` (lower-bound targets)."""
 
     name: str
     description: str
     build: Callable[[FitConfig], Any]
     linear: bool
     max_rows: Callable[[FitConfig], int | None]
+    censored: bool = False
 
 
 def _bayesian_ridge(config: FitConfig) -> Any:
@@ -45,6 +50,16 @@ def _bayesian_ridge(config: FitConfig) -> Any:
 
     del config
     return Pipeline([("scaler", StandardScaler()), ("model", BayesianRidge())])
+
+
+def _censored_bayes(config: FitConfig) -> Any:
+    from sklearn.pipeline import Pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    from workbench.analysis.censored import CensoredBayesianRegression
+
+    del config
+    return Pipeline([("scaler", StandardScaler()), ("model", CensoredBayesianRegression())])
 
 
 def _gaussian_process(config: FitConfig) -> Any:
@@ -61,6 +76,9 @@ def _gaussian_process(config: FitConfig) -> Any:
 
 
 ESTIMATORS: Final[Mapping[str, EstimatorSpec]] = {
+    "censored_bayes": EstimatorSpec(
+        "censored_bayes", "StandardScaler + Bayesian linear regression, held rocks as lower bounds (Tobit)",
+        _censored_bayes, True, lambda _cfg: None, censored=True),
     "bayesian_ridge": EstimatorSpec("bayesian_ridge", "StandardScaler + BayesianRidge (the study's model)",
                                     _bayesian_ridge, True, lambda _cfg: None),
     "gaussian_process": EstimatorSpec(
@@ -82,9 +100,11 @@ def make_estimator(config: FitConfig) -> Any:
     return _spec(config.estimator).build(config)
 
 
-def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray) -> Any:
+def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray,
+                  censored: npt.NDArray[np.bool_] | None = None) -> Any:
     """Fit a new Pipeline on features ``x`` (n, d) and target ``y`` (n,); estimators with a row cap
-    train on a random subset (seeded by ``config.seed``)."""
+    train on a random subset (seeded by ``config.seed``). ``censored`` (n,) marks lower-bound
+    targets; estimators that cannot use it treat every target as exact."""
     if x.shape[0] < 2:
         raise AnalysisError(f"need at least 2 training rows to fit; got {x.shape[0]}")
     spec = _spec(config.estimator)
@@ -92,8 +112,12 @@ def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray) -> Any:
     if cap is not None and x.shape[0] > cap:
         rows = np.sort(np.random.default_rng(config.seed).choice(x.shape[0], size=cap, replace=False))
         x, y = x[rows], y[rows]
+        censored = None if censored is None else censored[rows]
     pipeline = spec.build(config)
-    pipeline.fit(x, y)
+    if spec.censored:
+        pipeline.fit(x, y, model__censored=censored)
+    else:
+        pipeline.fit(x, y)
     return pipeline
 
 

@@ -36,11 +36,18 @@ FloatArray = npt.NDArray[np.float64]
 _HEADLINE = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "precision", "recall", "f1")
 
 
-def score(y: FloatArray, mean: FloatArray, std: FloatArray, config: FitConfig) -> dict[str, float]:
-    """Regression, calibration and decision metrics of predictions against ``y``."""
-    out = regression_metrics(y, mean, std)
-    out.update(decision_metrics(y, p_pushable(mean, std, config.delta_n), config.delta_n, config.p_min))
+def score(y: FloatArray, mean: FloatArray, std: FloatArray, config: FitConfig,
+          censored: npt.NDArray[np.bool_] | None = None) -> dict[str, float]:
+    """Regression, calibration and decision metrics of predictions against ``y`` (``censored`` rows:
+    ``y`` is a lower bound, see :func:`~workbench.analysis.metrics.regression_metrics`)."""
+    out = regression_metrics(y, mean, std, censored)
+    out.update(decision_metrics(y, p_pushable(mean, std, config.delta_n), config.delta_n, config.p_min,
+                                censored))
     return out
+
+
+def _rows(mask: npt.NDArray[np.bool_] | None, idx: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_] | None:
+    return None if mask is None else mask[idx]
 
 
 @dataclass(frozen=True)
@@ -136,11 +143,12 @@ def _clean_tree(v: Any) -> Any:
 def evaluate_split(kind: SplitKind, data: Matrices, config: FitConfig) -> SplitResult:
     """Fit on the training side of split ``kind`` and score the test side."""
     train, test = split_indices(kind, data.groups, config.test_size, config.seed)
-    model = fit_estimator(config, data.x[train], data.y[train])
+    model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
     mean, std = predict_normal(model, data.x[test])
     g_train, g_test = set(np.unique(data.groups[train]).tolist()), set(np.unique(data.groups[test]).tolist())
     return SplitResult(kind, int(train.size), int(test.size), len(g_train), len(g_test),
-                       len(g_train & g_test), score(data.y[test], mean, std, config))
+                       len(g_train & g_test), score(data.y[test], mean, std, config,
+                                                    _rows(data.censored, test)))
 
 
 def _cv(data: Matrices, config: FitConfig) -> CvResult | None:
@@ -148,10 +156,10 @@ def _cv(data: Matrices, config: FitConfig) -> CvResult | None:
         return None
     folds = []
     for train, test in grouped_folds(data.groups, config.cv_folds, config.seed):
-        model = fit_estimator(config, data.x[train], data.y[train])
+        model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
         mean, std = predict_normal(model, data.x[test])
-        folds.append(score(data.y[test], mean, std, config))
-    keys = [k for k in folds[0] if k != "n"]
+        folds.append(score(data.y[test], mean, std, config, _rows(data.censored, test)))
+    keys = [k for k in folds[0] if k not in ("n", "n_censored")]
     mean_m = {k: float(np.nanmean([f[k] for f in folds])) if _any_finite(folds, k) else math.nan
               for k in keys}
     std_m = {k: float(np.nanstd([f[k] for f in folds])) if _any_finite(folds, k) else math.nan
@@ -174,7 +182,7 @@ def fit_and_evaluate(data: Matrices, config: FitConfig) -> tuple[Any, Evaluation
         raise AnalysisError(f"the {config.split} split needs at least 2 runs; the dataset has "
                             f"{np.unique(data.groups).size}")
     cv = _cv(data, config)
-    final = fit_estimator(config, data.x, data.y)
+    final = fit_estimator(config, data.x, data.y, data.censored)
     coefs, intercept = coefficients(final, config.features)
     if coefs:
         vif = np.minimum(variance_inflation(data.x), _VIF_CAP)  # finite: JSON (the model file) has no inf

@@ -39,12 +39,16 @@ def run_groups(table: pa.Table) -> npt.NDArray[np.int64]:
 @dataclass(frozen=True)
 class Matrices:
     """Features ``x`` (n, d), target ``y`` (n,), ``groups`` (n,) run codes, for the rows whose
-    features and target are finite; ``kept`` (n_table,) marks those rows of the table."""
+    features and target are finite; ``kept`` (n_table,) marks those rows of the table.
+    ``censored`` (n,) marks rows whose target is a lower bound: runs whose outcome is
+    ``not_moved`` (the rock held, so it needs at least the peak the arm reached); None when the
+    table has no outcome column."""
 
     x: FloatArray
     y: FloatArray
     groups: npt.NDArray[np.int64]
     kept: npt.NDArray[np.bool_]
+    censored: npt.NDArray[np.bool_] | None = None
 
     @property
     def n_dropped(self) -> int:
@@ -52,9 +56,13 @@ class Matrices:
 
 
 def matrices(table: pa.Table, features: Sequence[str], target: str) -> Matrices:
-    """Feature matrix, target and run groups of a dataset table, rows with NaN left out."""
+    """Feature matrix, target, run groups and censoring of a dataset table, rows with NaN left out."""
     x = feature_matrix(table, features)
     y = feature_matrix(table, [target])[:, 0]
     kept = np.isfinite(x).all(axis=1) & np.isfinite(y)
     groups = run_groups(table) if table.num_rows else np.empty(0, dtype=np.int64)
-    return Matrices(x[kept], y[kept], groups[kept], kept)
+    censored = None
+    if "outcome" in table.column_names:
+        outcome = table.column("outcome").to_pylist()
+        censored = np.array([o == "not_moved" for o in outcome], dtype=bool)[kept]
+    return Matrices(x[kept], y[kept], groups[kept], kept, censored)

@@ -31,27 +31,34 @@ def p_pushable(mean: npt.ArrayLike, std: npt.ArrayLike, delta_n: float) -> Float
     return np.asarray(ndtr(z), dtype=np.float64)
 
 
-def regression_metrics(y: npt.ArrayLike, mean: npt.ArrayLike, std: npt.ArrayLike) -> dict[str, float]:
+def regression_metrics(y: npt.ArrayLike, mean: npt.ArrayLike, std: npt.ArrayLike,
+                       censored: npt.ArrayLike | None = None) -> dict[str, float]:
     """R2, MAE, RMSE (N) and the share of ``y`` inside the 68 % and 95 % predictive intervals.
 
-    Also ``mean_std_n`` (average predictive standard deviation) and ``n``. R2 is NaN for fewer than
-    two rows or a constant ``y``.
+    ``censored`` (n,) marks rows whose ``y`` is a lower bound (the rock held at that force): a
+    prediction at or above the bound has no error there, one below it errs by the shortfall, and its
+    interval covers the row when its upper end reaches the bound. Also ``mean_std_n`` (average
+    predictive standard deviation), ``n`` and ``n_censored``. R2 is NaN for fewer than two rows or a
+    constant ``y``.
     """
     yt = np.asarray(y, dtype=np.float64)
     mu = np.asarray(mean, dtype=np.float64)
     sd = np.asarray(std, dtype=np.float64)
+    cens = np.zeros(yt.size, dtype=bool) if censored is None else np.asarray(censored, dtype=bool)
     n = yt.size
     if n == 0:
         nan = math.nan
-        return {"n": 0, "r2": nan, "mae": nan, "rmse": nan, "coverage_68": nan, "coverage_95": nan,
-                "mean_std_n": nan}
+        return {"n": 0, "n_censored": 0, "r2": nan, "mae": nan, "rmse": nan, "coverage_68": nan,
+                "coverage_95": nan, "mean_std_n": nan}
     err = yt - mu
+    err[cens] = np.maximum(err[cens], 0.0)
     ss_res = float(np.sum(err * err))
     ss_tot = float(np.sum((yt - yt.mean()) ** 2))
     r2 = 1.0 - ss_res / ss_tot if n > 1 and ss_tot > 0 else math.nan
     absz = np.abs(err)
     return {
         "n": n,
+        "n_censored": int(cens.sum()),
         "r2": r2,
         "mae": float(np.mean(absz)),
         "rmse": math.sqrt(ss_res / n),
@@ -61,11 +68,15 @@ def regression_metrics(y: npt.ArrayLike, mean: npt.ArrayLike, std: npt.ArrayLike
     }
 
 
-def decision_metrics(y: npt.ArrayLike, p: npt.ArrayLike, delta_n: float, p_min: float) -> dict[str, float]:
+def decision_metrics(y: npt.ArrayLike, p: npt.ArrayLike, delta_n: float, p_min: float,
+                     censored: npt.ArrayLike | None = None) -> dict[str, float]:
     """Accuracy, precision, recall and F1 of "pushable" (the positive class): truly pushable when
-    ``y <= delta_n``, predicted pushable when ``p >= p_min``. Precision/recall/F1 are 0 when their
+    ``y <= delta_n`` and the row is not ``censored`` (a rock that held is not pushable, whatever peak
+    the arm reached), predicted pushable when ``p >= p_min``. Precision/recall/F1 are 0 when their
     denominator is (no predicted or no true positives)."""
     truth = np.asarray(y, dtype=np.float64) <= delta_n
+    if censored is not None:
+        truth &= ~np.asarray(censored, dtype=bool)
     pred = np.asarray(p, dtype=np.float64) >= p_min
     n = truth.size
     tp = int(np.sum(truth & pred))

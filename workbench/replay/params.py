@@ -101,8 +101,8 @@ class ReplayParams:
     ``moved_threshold_m``.
     """
 
-    mu: float = 0.6
-    kinetic_ratio: float = 0.5 / 0.6
+    mu: float = 0.4
+    kinetic_ratio: float = 0.3 / 0.4
     tool_mu: float = 0.2
     kp: float = 1000.0
     kv_n_s_m: float = 20.0

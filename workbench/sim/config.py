@@ -188,12 +188,17 @@ class PhysicsConfig:
     whatever its speeds:
     a hull with a flat face on a plane (a twin built from a cloud) can chatter in place at a few
     tenths of mm/s for ever. 0 (the simulator's default) keeps the speed test alone.
+
+    The default rock-ground friction (0.4 static, 0.3 kinetic) puts the study's 5.12 kg rock at the
+    arm's 20 N limit on flat ground (m g mu = 20.1 N): pushed uphill it holds, downhill it slides, so
+    the campaign shows the slope deciding the outcome, as the study's uphill and downhill pushes
+    did. The three lighter rocks always move, the two heavier ones never do.
     """
 
     timestep_s: float = 0.001
     impratio: float = 10.0
-    mu_static: float = 0.6
-    mu_kinetic: float = 0.5
+    mu_static: float = 0.4
+    mu_kinetic: float = 0.3
     tool_mu: float = 0.2
     slip_speed_m_s: float = 0.004
     stick_speed_m_s: float = 0.001
@@ -297,12 +302,15 @@ class CameraConfig:
     ``rate_hz`` during the approach. Depth noise is Gaussian with sigma_z = z^2 sigma_d / (f b)
     (``disparity_noise_px`` sigma_d, ``baseline_m`` b, ``fx_px`` f): the defaults give 2.5 mm at 1 m
     and 40 mm at 4 m, like a 640 px stereo camera with 0.08 px disparity noise, at a resolution
-    (160 x 120) that ray-casts in milliseconds. Rays beyond ``max_range_m`` give NaN points (the
+    (200 x 170) that ray-casts in milliseconds. The field of view (71 x 62 degrees; a RealSense D435
+    sees 87 x 58) keeps the largest rock whole in view from the start of the approach: at 160 x 120
+    (46 degrees vertically) its top left the image beyond about 1.5 m and its box (and volume) grew
+    fivefold during the approach. Rays beyond ``max_range_m`` give NaN points (the
     cloud stays organised).
     """
 
-    width: int = 160
-    height: int = 120
+    width: int = 200
+    height: int = 170
     fx_px: float = 140.0
     fy_px: float = 140.0
     rate_hz: float = 5.0
