@@ -27,6 +27,7 @@ from workbench.analysis import (
     matrices,
     p_pushable,
     predict_normal,
+    regression_metrics,
     resolve_features_hash,
     split_indices,
 )
@@ -672,12 +673,15 @@ def _quality(env: _Env) -> Section:
         except AnalysisError as err:
             notes.append(f"The {split} split cannot be recomputed on the selected runs: {err}")
             continue
-        pipe = fit_estimator(fit_cfg, data.x[train], data.y[train])
+        held_all = data.censored if data.censored is not None else np.zeros(data.y.size, dtype=bool)
+        pipe = fit_estimator(fit_cfg, data.x[train], data.y[train], held_all[train])
         mean, std = predict_normal(pipe, data.x[test])
         y = data.y[test]
+        held = held_all[test]
         p = p_pushable(mean, std, delta)
-        actual = y <= delta
+        actual = (y <= delta) & ~held  # a rock that held is not pushable, whatever peak the arm reached
         predicted = p >= model.p_min
+        reg = regression_metrics(y, mean, std, held)
         for i, j in enumerate(test):
             pred_rows.append(
                 {
@@ -689,17 +693,17 @@ def _quality(env: _Env) -> Section:
                     "f_std_n": float(std[i]),
                     "lo95_n": float(mean[i] - 1.959963984540054 * std[i]),
                     "hi95_n": float(mean[i] + 1.959963984540054 * std[i]),
-                    "residual_n": float(y[i] - mean[i]),
+                    "residual_n": float(max(y[i] - mean[i], 0.0) if held[i] else y[i] - mean[i]),
                     "p_pushable": float(p[i]),
+                    "held": bool(held[i]),
                 }
             )
-        z = np.abs(y - mean) / np.where(std > 0, std, np.nan)
         recomputed = {
             "n_test": float(y.size),
-            "rmse": float(np.sqrt(np.mean((y - mean) ** 2))),
-            "mae": float(np.mean(np.abs(y - mean))),
-            "coverage_68": float(np.mean(z <= 0.994457883209753)),
-            "coverage_95": float(np.mean(z <= 1.959963984540054)),
+            "rmse": reg["rmse"],
+            "mae": reg["mae"],
+            "coverage_68": reg["coverage_68"],
+            "coverage_95": reg["coverage_95"],
             "accuracy": float(np.mean(actual == predicted)),
         }
         for name, value in recomputed.items():
@@ -742,11 +746,14 @@ def _quality(env: _Env) -> Section:
         f"config seed "
         f"{fit_cfg.seed}, test share {fit_cfg.test_size}) and scored on the test side: predicted vs "
         "actual f_max with 95 % predictive intervals, residuals, the confusion matrix at δ = "
-        f"{delta:g} N (pushable: f_max ≤ δ; predicted pushable: P(pushable) ≥ {model.p_min:g}) and "
+        f"{delta:g} N (pushable: the rock moved and f_max ≤ δ; predicted pushable: P(pushable) ≥ "
+        f"{model.p_min:g}) and "
         "the calibration of P(pushable) in equal-width bins. The run split keeps every run on one "
         "side; "
         "the random split shuffles frames (runs leak across). 'model_file' lists the metrics stored "
-        "at fit time."
+        "at fit time. A rock that held gives a lower bound of the force it needs (the arm's peak): "
+        "its prediction (the force the push needs) errs only when below that bound, and the figure "
+        "draws it as an open triangle, at the top edge when it is beyond the axis."
     )
     return Section(
         "quality",
@@ -770,6 +777,7 @@ def _quality(env: _Env) -> Section:
                     "hi95_n",
                     "residual_n",
                     "p_pushable",
+                    "held",
                 ),
                 pred_rows,
             ),

@@ -333,29 +333,44 @@ def _quality(section: Section) -> list[ReportFigure]:
         y = np.array([_f(r["f_max_n"]) for r in rows])
         m = np.array([_f(r["f_pred_n"]) for r in rows])
         s = np.array([_f(r["f_std_n"]) for r in rows])
+        held = np.array([bool(r.get("held")) for r in rows], dtype=bool)
         fig = _new(9.0, 7.0)
         (a1, a2), (a3, a4) = fig.subplots(2, 2)
+        # rocks that held: the actual value is a lower bound and the prediction (the force the push
+        # needs) can be far above it; the axis stops at twice the largest actual or delta
+        top = 2.0 * float(np.nanmax(np.r_[y, delta]))
+        ex = ~held
         a1.errorbar(
-            y,
-            m,
-            yerr=1.96 * s,
+            y[ex],
+            m[ex],
+            yerr=1.96 * s[ex],
             fmt="o",
             markersize=3,
             color=colour(0),
             ecolor=colour(4),
             elinewidth=0.8,
             alpha=0.8,
-            label="prediction ± 95 % interval",
+            label="moved: prediction ± 95 % interval",
         )
-        lo, hi = float(np.nanmin(np.r_[y, m])), float(np.nanmax(np.r_[y, m]))
-        a1.plot([lo, hi], [lo, hi], color="black", linewidth=0.8, label="y = x")
+        if held.any():
+            a1.scatter(y[held], np.minimum(m[held], top), marker="^", s=18, facecolors="none",
+                       edgecolors=colour(1), linewidths=0.8,
+                       label="held: actual is a lower bound (top edge: beyond the axis)")
+        lo = float(np.nanmin(np.r_[y, m, 0.0]))
+        a1.plot([lo, top], [lo, top], color="black", linewidth=0.8, label="y = x")
+        a1.set_ylim(lo - 1.0, top * 1.03)
         a1.axvline(delta, color="black", linestyle="--", linewidth=0.8)
         a1.axhline(delta, color="black", linestyle="--", linewidth=0.8, label=f"δ = {delta:g} N")
         a1.set_xlabel("actual f_max (N)")
         a1.set_ylabel("predicted f_max (N)")
         a1.set_title("Predicted vs actual")
-        a1.legend(fontsize=7)
-        a2.scatter(m, y - m, s=8, color=colour(2))
+        a1.legend(fontsize=7, loc="upper left")
+        resid = np.where(held, np.maximum(y - m, 0.0), y - m)
+        a2.scatter(np.minimum(m[ex], top), resid[ex], s=8, color=colour(2), label="moved")
+        if held.any():
+            a2.scatter(np.minimum(m[held], top), resid[held], s=14, marker="^", facecolors="none",
+                       edgecolors=colour(1), linewidths=0.8, label="held (shortfall below the bound)")
+            a2.legend(fontsize=7)
         a2.axhline(0.0, color="black", linewidth=0.8)
         a2.set_xlabel("predicted f_max (N)")
         a2.set_ylabel("residual actual − predicted (N)")
@@ -381,7 +396,7 @@ def _quality(section: Section) -> list[ReportFigure]:
         a3.set_xticks([0, 1], ["pushable", "not pushable"])
         a3.set_yticks([0, 1], ["pushable", "not pushable"])
         a3.set_xlabel("predicted (frames)")
-        a3.set_ylabel(f"actual: f_max ≤ {delta:g} N (frames)")
+        a3.set_ylabel(f"actual: moved, f_max ≤ {delta:g} N (frames)")
         a3.set_title("Confusion matrix at δ")
         crow = [r for r in cal if r["split"] == split and r["n"]]
         a4.plot([0, 1], [0, 1], color="black", linewidth=0.8, label="perfect calibration")
