@@ -7,7 +7,12 @@ sloped ground, the study's rocks, one stereo-like camera with depth noise) and m
   frames per second over the whole ingest (read, decode, features, store);
 * (b) a baseline written here that follows the study's public code: per-point ``struct.unpack``
   decoding, Open3D voxel filter, normals and DBSCAN, cosine ground test, axis-aligned boxes and a
-  ``scipy.optimize.least_squares`` ellipsoid from a start of all ones (paper parameters).
+  ``scipy.optimize.least_squares`` ellipsoid from a start of all ones (paper parameters);
+* (c) ``compute_frame_features`` alone in this process (CPU time per frame, less sensitive to other
+  load on the machine than the frame rates).
+
+Each rate is the median of ``--repeat`` runs; the spread of the runs and the load average are printed
+because the machine may be shared.
 
 Usage: ``python bench/bench_features.py [--frames 64] [--baseline-frames 8] [--repeat 3]``.
 """
@@ -15,6 +20,7 @@ Usage: ``python bench/bench_features.py [--frames 64] [--baseline-frames 8] [--r
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import statistics
 import struct
@@ -151,6 +157,26 @@ def baseline_frame(raw: bytes, n: int) -> int:
     return found
 
 
+def features_ms(frames: list[np.ndarray], repeat: int) -> float:
+    """Median CPU milliseconds of ``compute_frame_features`` alone on the frames, in this thread."""
+    from threadpoolctl import threadpool_limits
+
+    from workbench.features import compute_frame_features
+
+    times = []
+    with threadpool_limits(1):  # as in ingest's frame workers
+        for _ in range(repeat):
+            for xyz in frames:
+                t = time.thread_time()  # this thread's CPU time: other threads' spinning not counted
+                compute_frame_features(xyz)
+                times.append(time.thread_time() - t)
+    return 1e3 * statistics.median(times)
+
+
+def _spread(values: list[float]) -> str:
+    return f"(runs {min(values):.1f} to {max(values):.1f})"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=64)
@@ -164,6 +190,12 @@ def main() -> None:
     write_bag(bag, frames, args.frames)
     mean_pts = int(np.mean([len(f) for f in frames]))
     print(f"bag: {args.frames} frames of ~{mean_pts} points ({bag.stat().st_size / 1e6:.0f} MB)")
+    from workbench.features import load_compiled_kernels
+
+    t = time.perf_counter()
+    load_compiled_kernels()  # once per process, as a fresh `workbench ingest` pays it; forks inherit it
+    print(f"compiled kernels loaded in {time.perf_counter() - t:.2f} s (not timed below; an empty numba "
+          "cache compiles them first)")
     fps2, fps1, base = [], [], []
     for _ in range(args.repeat):
         fps2.append(ingest_fps(bag, work / "s2", args.frames, jobs=2))
@@ -174,10 +206,13 @@ def main() -> None:
             baseline_frame(xyz.tobytes(), len(xyz))
         base.append(args.baseline_frames / (time.perf_counter() - t))
     a2, a1, b = (statistics.median(x) for x in (fps2, fps1, base))
-    print(f"(a) workbench ingest, features on, --jobs 2: {a2:6.1f} frames/s (target >= 20)")
-    print(f"    workbench ingest, features on, --jobs 1: {a1:6.1f} frames/s")
-    print(f"(b) study-code baseline (struct + Open3D + least_squares): {b:6.2f} frames/s")
+    print(f"(a) workbench ingest, features on, --jobs 2: {a2:6.1f} frames/s (target >= 20) {_spread(fps2)}")
+    print(f"    workbench ingest, features on, --jobs 1: {a1:6.1f} frames/s {_spread(fps1)}")
+    print(f"(b) study-code baseline (struct + Open3D + least_squares): {b:6.2f} frames/s {_spread(base)}")
     print(f"ratio (a)/(b): {a2 / b:.1f}x (target >= 5); jobs 1: {a1 / b:.1f}x   medians of {args.repeat}")
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"(c) compute_frame_features alone: {features_ms(frames, args.repeat):.1f} ms CPU per frame "
+          f"(median); load average {load}")
     shutil.rmtree(work, ignore_errors=True)
 
 

@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 from scenes import FULL_CAMERA, TEST_CAMERA, Rock, Scene, make_scene, study_rocks
 from scipy.spatial.transform import Rotation
 
+from workbench.core import FeatureError
 from workbench.features import (
     LABEL_GROUND,
     LABEL_OUTSIDE,
@@ -261,6 +262,31 @@ def test_a_rigid_motion_of_the_scene_undone_by_the_callers_transform_changes_no_
     in_sensor = rigid_transform(scene.xyz, to_sensor)  # float32, as a driver would deliver it
     got = compute_frame_features(rigid_transform(in_sensor, np.linalg.inv(to_sensor)))
     _assert_same_obstacles(expected, got, ("slope_rad", "volume_m3", "shape_score", "theta_rad"), rel=0.02)
+
+
+def test_a_cloud_handed_over_with_its_transform_gives_the_features_of_the_transformed_cloud() -> None:
+    scene, _ = _invariance_scene()
+    to_sensor = np.eye(4)
+    to_sensor[:3, :3] = Rotation.from_euler("xyz", (0.3, -1.2, 2.0)).as_matrix()
+    to_sensor[:3, 3] = (0.3, -0.1, 0.5)
+    in_sensor = rigid_transform(scene.xyz, to_sensor)  # float32, as a driver would deliver it
+    to_robot = np.linalg.inv(to_sensor)
+    moved = in_sensor.astype(np.float64) @ to_robot[:3, :3].T + to_robot[:3, 3]  # what callers did
+    want = compute_frame_features(moved)
+    for xyz in (in_sensor, in_sensor.astype(np.float64)):
+        got = compute_frame_features(xyz, transform=to_robot)
+        np.testing.assert_array_equal(got.labels, want.labels)
+        assert len(got.obstacles) == len(want.obstacles) >= 1
+        for a, b in zip(got.obstacles, want.obstacles, strict=True):
+            for name, value in dataclasses.asdict(a).items():
+                assert value == (pytest.approx(getattr(b, name), rel=1e-9, abs=1e-12)
+                                 if isinstance(value, float) else getattr(b, name)), name
+    same = compute_frame_features(scene.xyz, transform=np.eye(4))
+    np.testing.assert_array_equal(same.labels, compute_frame_features(scene.xyz).labels)
+    with pytest.raises(FeatureError, match="proper rotation"):
+        compute_frame_features(scene.xyz, transform=np.diag([1.0, 1.0, -1.0, 1.0]))
+    with pytest.raises(FeatureError, match=r"\(N, 3\)"):
+        compute_frame_features(scene.xyz[:, :2], transform=np.eye(4))
 
 
 @pytest.mark.parametrize("quarter_turns", [1, 2, 3])

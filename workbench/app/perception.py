@@ -25,7 +25,7 @@ import numpy.typing as npt
 
 from workbench.core import DecodeError, Interval, WorkbenchError, config_hash, load_config, validate_dataclass
 from workbench.decode import MessageTypes, PointCloud, TransformBuffer, decode_pointcloud2, decode_tf
-from workbench.features import FeatureConfig, FrameFeatures, compute_frame_features
+from workbench.features import FeatureConfig, FrameFeatures, compute_frame_features, load_compiled_kernels
 from workbench.io import Health, open_bag
 from workbench.store import RunWriter, Store
 
@@ -110,6 +110,7 @@ class FeatureSink:
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
         self._pending: deque[tuple[int, int, str, Future[FrameFeatures]]] = deque()
+        load_compiled_kernels()  # once per process; forked workers inherit them
         if workers > 1:
             # Fork before any other thread of ours starts (the caller makes the sink first); every
             # worker is started by the warm-up, so none is forked later beside the hashing thread.
@@ -216,10 +217,15 @@ def _warm_up() -> None:
 
 def _frame_job(xyz: npt.NDArray[np.float32], matrix: npt.NDArray[np.float64],
                config: FeatureConfig) -> FrameFeatures:
-    """Features of one cloud given in its own frame and the matrix into the robot frame."""
-    pts = xyz.astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
-    return compute_frame_features(pts, config, sensor_origin=(float(matrix[0, 3]), float(matrix[1, 3]),
-                                                              float(matrix[2, 3])))
+    """Features of one cloud given in its own frame and the matrix into the robot frame (applied in
+    the crop's pass, no transformed copy). The per-point labels are dropped: the sink stores
+    obstacle rows, and the labels were a third of what a worker sent back."""
+    origin = (float(matrix[0, 3]), float(matrix[1, 3]), float(matrix[2, 3]))
+    feats = compute_frame_features(xyz, config, transform=matrix, sensor_origin=origin)
+    return dataclasses.replace(feats, labels=_NO_LABELS)
+
+
+_NO_LABELS = np.zeros(0, dtype=np.int32)
 
 
 @dataclass(frozen=True)

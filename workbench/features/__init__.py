@@ -2,7 +2,8 @@
 
 Arrays in, arrays or frozen dataclasses out; no file access, no printing. The entry point is
 :func:`compute_frame_features` with a :class:`FeatureConfig` (``PROFILES["paper"]`` by default); the
-stages are public kernels in their own modules.
+stages are public kernels in their own modules. Their inner loops are compiled with numba on first
+use (a private module, imported only then; see :func:`load_compiled_kernels`).
 """
 
 from workbench.features.box import Box, bounding_box
@@ -26,10 +27,18 @@ from workbench.features.frame import (
     FrameFeatures,
     ObstacleFeatures,
     compute_frame_features,
+    load_compiled_kernels,
 )
 from workbench.features.ground import GroundSegmentation, ground_normal, segment_ground
 from workbench.features.normals import estimate_normals, smallest_eigenvectors
-from workbench.features.pointcloud import VoxelGrid, as_points, crop_points, rigid_transform, voxel_downsample
+from workbench.features.pointcloud import (
+    VoxelGrid,
+    as_points,
+    crop_points,
+    rigid_parts,
+    rigid_transform,
+    voxel_downsample,
+)
 from workbench.features.push import (
     PushConfig,
     PushDetection,
@@ -83,10 +92,12 @@ __all__ = [
     "estimate_normals",
     "fit_ellipsoid",
     "ground_normal",
+    "load_compiled_kernels",
     "mean_normal",
     "moving_average",
     "plane_normal",
     "refine_by_height",
+    "rigid_parts",
     "rigid_transform",
     "robust_plane_normal",
     "segment_ground",

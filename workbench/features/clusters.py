@@ -23,25 +23,38 @@ _MAX_ROUNDS = 4
 
 def cluster_obstacles(xyz: npt.ArrayLike, is_ground: npt.ArrayLike, *, eps_m: float = 0.5,
                       min_points: int = 5) -> npt.NDArray[np.int64]:
-    """DBSCAN (scikit-learn, ball tree) on the non-ground points only.
+    """DBSCAN on the non-ground points only.
 
     ``xyz`` (N, 3) metres, ``is_ground`` bool (N,). Returns labels (N,) int64: cluster ids 0..K-1
     numbered by their first point in input order, :data:`GROUND` (-1) for ground points and for
     non-ground points that join no cluster. Clustering the whole frame is never needed and costs
     hundreds of times more (dense ground neighbourhoods).
+
+    A compiled grid DBSCAN gives scikit-learn's labels (``DBSCAN(algorithm="ball_tree")``; the tests
+    compare them): neighbours within ``eps_m`` inclusive, the point itself counted towards
+    ``min_points``, and a border point reachable from two clusters joins the one scikit-learn expands
+    first (the one holding the lowest-indexed core point).
     """
-    from sklearn.cluster import DBSCAN
+    from workbench.features import _compiled
 
     pts = as_points(xyz)
     ground = np.asarray(is_ground, dtype=bool)
     if ground.shape != (len(pts),):
         raise FeatureError(f"is_ground must have shape ({len(pts)},); got {ground.shape}")
+    if not eps_m > 0 or min_points < 1:
+        raise FeatureError(f"DBSCAN needs eps_m > 0 and min_points >= 1; got {eps_m!r}, {min_points!r}")
     labels = np.full(len(pts), GROUND, dtype=np.int64)
     idx = np.flatnonzero(~ground)
     if len(idx) < min_points:
         return labels
-    raw = DBSCAN(eps=eps_m, min_samples=min_points, algorithm="ball_tree").fit_predict(pts[idx])
-    # renumber by first appearance so ids follow the point order, not scikit-learn's internals
+    sub = np.ascontiguousarray(pts[idx])
+    try:
+        raw = _compiled.dbscan_labels(sub, float(eps_m), int(min_points), _compiled.dense_cells(len(sub)))
+    except ValueError as err:
+        raise FeatureError("cluster_obstacles needs finite points") from err
+    except OverflowError as err:
+        raise FeatureError(f"cluster_obstacles: the points span too many cells of {eps_m!r} m") from err
+    # renumber by first appearance so ids follow the point order, not the expansion order
     found = raw >= 0
     _, first, inv = np.unique(raw[found], return_index=True, return_inverse=True)
     rank = np.empty(len(first), dtype=np.int64)
@@ -58,26 +71,21 @@ def _ring_plane(x: npt.NDArray[np.float64], y: npt.NDArray[np.float64], z: npt.N
     Starts from the plane with normal ``up`` at the ring's median level (a rock top reaching into
     the ring is a minority on one side and would tilt a plain least-squares start), then refits by
     least squares without the points more than 3 robust sigmas (at least 1 cm) off."""
+    from workbench.features import _compiled
+
     if len(z) < 3:
         return None
-    mx, my, mz = float(x.mean()), float(y.mean()), float(z.mean())
-    u, v, w = x - mx, y - my, z - mz
-    level = u * up[0] + v * up[1] + w * up[2]
-    dev = np.abs(level - float(np.median(level)))
-    keep = dev <= max(3 * 1.4826 * float(np.median(dev)), 0.01)
+    u, v, w, keep, mx, my, mz = _compiled.ring_levels(np.ascontiguousarray(x), np.ascontiguousarray(y),
+                                                      np.ascontiguousarray(z), np.ascontiguousarray(up))
     coef = np.zeros(3)
     sigma = 0.0
     for _ in range(3):
-        uk, vk, wk = u[keep], v[keep], w[keep]
-        su, sv = float(uk.sum()), float(vk.sum())
-        normal_eq = np.array([[len(uk), su, sv], [su, uk @ uk, uk @ vk], [sv, uk @ vk, vk @ vk]])
+        normal_eq, rhs = _compiled.ring_normal_equations(u, v, w, keep)
         if np.linalg.cond(normal_eq) > 1e12:
             return None  # the ring is a line or a point: no plane
-        coef = np.linalg.solve(normal_eq, np.array([wk.sum(), uk @ wk, vk @ wk]))
-        res = w - (coef[0] + coef[1] * u + coef[2] * v)
-        sigma = 1.4826 * float(np.median(np.abs(res[keep])))
-        new_keep = np.abs(res) <= max(3 * sigma, 0.01)
-        if new_keep.sum() < 3 or np.array_equal(new_keep, keep):
+        coef = np.asarray(np.linalg.solve(normal_eq, rhs), dtype=np.float64)
+        sigma, new_keep, count, same = _compiled.ring_inliers(u, v, w, keep, coef)
+        if count < 3 or same:
             break
         keep = new_keep
     return np.array([mz + coef[0] - coef[1] * mx - coef[2] * my, coef[1], coef[2]]), sigma
@@ -121,41 +129,40 @@ def refine_by_height(xyz: npt.ArrayLike, labels: npt.ArrayLike, *, height_m: flo
     ``xyz`` (N, 3) metres in the gravity-aligned frame; ``labels`` (N,) as from
     :func:`cluster_obstacles`. Returns new labels (N,) int64.
     """
-    pts = as_points(xyz)
+    from workbench.features import _compiled
+
+    pts = np.ascontiguousarray(as_points(xyz))
     lab = np.array(labels, dtype=np.int64, copy=True)
     if lab.shape != (len(pts),):
         raise FeatureError(f"labels must have shape ({len(pts)},); got {lab.shape}")
     up = np.asarray(ground_normal, dtype=np.float64).reshape(3)
     up = up / np.linalg.norm(up)
-    x, y, z = (np.ascontiguousarray(pts[:, a]) for a in range(3))
-    for c in np.unique(lab[lab >= 0]):
-        members = np.flatnonzero(lab == c)
-        if len(members) == 0:
-            continue
-        footprint = _box_of(x[members], y[members], margin_m)
-        window = np.flatnonzero(_within(x, y, footprint, ring_m))
-        ring = window[(lab[window] == GROUND) & ~_within(x[window], y[window], footprint)]
-        fit = _ring_plane(x[ring], y[ring], z[ring], up)
+
+    def window_of(box: tuple[float, float, float, float]) -> tuple[npt.NDArray[np.int64],
+                                                                   npt.NDArray[np.float64]]:
+        # the points within ring_m of the footprint (as _within(x, y, box, ring_m) selects them)
+        x0, x1, y0, y1 = box
+        idx = _compiled.box_indices(pts, x0 - ring_m, x1 + ring_m, y0 - ring_m, y1 + ring_m)
+        return idx, np.ascontiguousarray(pts[idx].T)
+
+    # a cluster's refinement moves only its own points and ground points, so every cluster's
+    # members can be listed up front
+    in_cluster = np.flatnonzero(lab >= 0)
+    by_label = in_cluster[np.argsort(lab[in_cluster], kind="stable")]
+    ids, starts = np.unique(lab[by_label], return_index=True)
+    ends = np.r_[starts[1:], len(by_label)] if len(starts) else starts
+    for c, s, e in zip(ids, starts, ends, strict=True):
+        members = by_label[s:e]
+        footprint = _box_of(pts[members, 0], pts[members, 1], margin_m)
+        window, (wx, wy, wz) = window_of(footprint)
+        ring = (lab[window] == GROUND) & ~_within(wx, wy, footprint)  # the first ring fixes the plane
+        fit = _ring_plane(wx[ring], wy[ring], wz[ring], up)
         if fit is None:
             continue
         plane, sigma = fit
         thr = max(height_m, 3.0 * sigma)
         tilt = float(np.sqrt(1.0 + plane[1] ** 2 + plane[2] ** 2))
-        for _ in range(_MAX_ROUNDS):  # growth moves the footprint: repeat until it settles
-            wx, wy, wl = x[window], y[window], lab[window]
-            height = (z[window] - (plane[0] + plane[1] * wx + plane[2] * wy)) / tilt
-            inside = _within(wx, wy, footprint)
-            ground = wl == GROUND
-            keep = np.where(inside, ((wl == c) & (height > thr)) | (ground & (height > _JOIN * thr)),
-                            ground & (height > _JOIN_RING * thr))
-            lab[members] = GROUND
-            members = window[keep]
-            lab[members] = c
-            if len(members) == 0:
-                break
-            grown = _box_of(x[members], y[members], margin_m)
-            if grown == footprint:
-                break
-            footprint = grown
-            window = np.flatnonzero(_within(x, y, footprint, ring_m))
+        # the rounds, compiled: growth moves the footprint, so repeat until it settles
+        _compiled.grow_cluster(pts, lab, members, window, np.array(footprint), ring_m, margin_m, plane,
+                               tilt, thr, int(c), GROUND, _JOIN, _JOIN_RING, _MAX_ROUNDS)
     return lab

@@ -66,9 +66,9 @@ class CropConfig:
 @dataclass(frozen=True)
 class NormalsConfig:
     """Normal estimation: ``k`` nearest neighbours within ``radius_m`` (the paper's 30 and 0.2 m).
-    ``method="grid"`` (default) stands for that neighbourhood with a block of voxel cells: 4 times
-    faster than the exact ``"knn"`` on the same voxel cloud (12 against 48 ms at 9000 voxels) with
-    99.7 % of the ground labels equal. ``cell_m`` is the grid cell when voxel downsampling is off
+    ``method="grid"`` (default) stands for that neighbourhood with a block of voxel cells: about 20
+    times faster than the exact ``"knn"`` on the same voxel cloud (about 2 against 44 ms at 9000
+    voxels) with 99.7 % of the ground labels equal. ``cell_m`` is the grid cell when voxel downsampling is off
     (with it on, the cell is the voxel). ``orient`` points normals up (+z) or towards the sensor."""
 
     k: int = 30
@@ -207,8 +207,8 @@ class FeatureConfig:
     study's smallest rocks (10 to 15 cm); their normals then look like ground and those rocks are
     never detected: in the tests' ranking frames (six study sizes, 1 to 3 m, slopes up to 15
     degrees) 45 of 120 rocks are missed and 3 of 20 frames rank correctly at 0.05 m, 16 missed and
-    10 of 20 at 0.04 m, none missed and 19 of 20 at 0.03 m. At 100k points a frame costs about 28 ms
-    at 0.03 m against 20 ms at 0.05 m."""
+    10 of 20 at 0.04 m, none missed and 19 of 20 at 0.03 m. At 100k points a frame costs about 8 ms
+    at 0.03 m against 6 ms at 0.05 m (28 against 20 ms before the kernels were compiled)."""
 
     voxel_m: float = 0.03
     crop: CropConfig = field(default_factory=CropConfig)

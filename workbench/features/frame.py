@@ -14,6 +14,7 @@ points); its surface is made of the full-resolution ground points around it.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -26,18 +27,12 @@ from workbench.features.config import FeatureConfig
 from workbench.features.ellipsoid import MIN_ELLIPSOID_POINTS, fit_ellipsoid
 from workbench.features.ground import segment_ground
 from workbench.features.normals import estimate_normals
-from workbench.features.pointcloud import as_points, crop_points, voxel_downsample
-from workbench.features.surface import (
-    mean_normal,
-    plane_normal,
-    robust_plane_normal,
-    surface_normal_angles,
-    surface_points,
-)
+from workbench.features.pointcloud import as_points, rigid_parts, voxel_downsample
+from workbench.features.surface import mean_normal, plane_normal, robust_plane_normal, surface_normal_angles
 from workbench.features.vpp import VppClass, select_target, vpp_class, vpp_score
 
 __all__ = ["LABEL_GROUND", "LABEL_OUTSIDE", "LABEL_REJECTED", "FrameFeatures", "ObstacleFeatures",
-           "compute_frame_features"]
+           "compute_frame_features", "load_compiled_kernels"]
 
 #: Per-point labels of :attr:`FrameFeatures.labels` besides obstacle ids (>= 0).
 LABEL_GROUND = GROUND
@@ -133,37 +128,54 @@ def _surface_normal(cfg: FeatureConfig, surf_xyz: npt.NDArray[np.float64],
     return mean_normal(surf_normals)
 
 
-def _surface(cfg: FeatureConfig, ground_xyz: npt.NDArray[np.float64], box: Box
+def _surface(cfg: FeatureConfig, used: npt.NDArray[np.float64], candidate: npt.NDArray[np.bool_], box: Box
              ) -> tuple[npt.NDArray[np.int64], float]:
-    """Indices into ``ground_xyz`` of the surface around ``box``: the footprint scaled by
-    ``surface.scale``, grown by 1.25 times a step up to ``surface.max_scale`` while it holds fewer
-    than ``surface.min_points`` points (see :class:`~workbench.features.config.SurfaceConfig`)."""
+    """Indices into ``used`` of the surface around ``box``: the ``candidate`` points (ground) in the
+    footprint scaled by ``surface.scale`` (selected as :func:`~workbench.features.surface.surface_points`
+    does), grown by 1.25 times a step up to ``surface.max_scale`` while it holds fewer than
+    ``surface.min_points`` points (see :class:`~workbench.features.config.SurfaceConfig`)."""
+    from workbench.features import _compiled
+
     sc = cfg.surface
     scale = sc.scale
     while True:
-        idx = np.flatnonzero(surface_points(ground_xyz, box, scale))
+        big = box.scaled(scale)
+        idx = _compiled.surface_indices(used, candidate, np.array(big.min_m), np.array(big.max_m))
         if len(idx) >= sc.min_points or scale >= sc.max_scale:
             return idx, scale
         scale = min(scale * 1.25, sc.max_scale)
 
 
 def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = None, *,
-                           sensor_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> FrameFeatures:
+                           sensor_origin: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                           transform: npt.ArrayLike | None = None) -> FrameFeatures:
     """Perception features of one frame.
 
     ``xyz`` (N, 3) float32 or float64: points in the gravity-aligned robot frame (x forward, y left,
     z up, metres); non-finite points are ignored. ``sensor_origin``: the sensor's position in that
-    frame (used when normals are oriented towards the sensor). Deterministic; the result does not
-    depend on the order of the points beyond floating-point rounding.
+    frame (used when normals are oriented towards the sensor). ``transform``: a 4 x 4 rigid transform
+    taking ``xyz`` from the cloud's own frame into the robot frame, applied as
+    :func:`~workbench.features.pointcloud.rigid_transform` would (in float64) but in the crop's pass,
+    without a transformed copy of the whole cloud: hand a decoded cloud over as it is. Deterministic;
+    the result does not depend on the order of the points beyond floating-point rounding.
     """
+    from workbench.features import _compiled
+
     cfg = config or FeatureConfig()
-    pts = as_points(xyz)
-    n_in = len(pts)
     c = cfg.crop
-    keep = crop_points(pts, (c.x_min_m, c.x_max_m), (c.y_min_m, c.y_max_m), (c.z_min_m, c.z_max_m))
-    kept_idx = np.flatnonzero(keep)
-    used = pts[kept_idx]
-    labels_out = np.full(n_in, LABEL_OUTSIDE, dtype=np.int32)
+    lo = np.array([c.x_min_m, c.y_min_m, c.z_min_m])
+    hi = np.array([c.x_max_m, c.y_max_m, c.z_max_m])
+    # crop_points' box, with the kept indices and points in one pass
+    if transform is None:
+        pts = np.ascontiguousarray(as_points(xyz))
+        kept_idx, used = _compiled.crop_take(pts, lo, hi)
+    else:
+        raw = np.asarray(xyz)
+        floats = raw.dtype in (np.float32, np.float64) and raw.ndim == 2 and raw.shape[1] == 3
+        pts = np.ascontiguousarray(raw if floats else as_points(raw))  # no float64 copy of float32
+        rot, trans = rigid_parts(transform)
+        kept_idx, used = _compiled.crop_take_moved(pts, rot, trans, lo, hi)
+    n_in = len(pts)
 
     if cfg.voxel_m > 0:
         grid = voxel_downsample(used, cfg.voxel_m)
@@ -177,18 +189,17 @@ def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = No
     g_normal = seg.ground_normal
     work_labels = cluster_obstacles(work, seg.is_ground, eps_m=cfg.cluster.eps_m,
                                     min_points=cfg.cluster.min_points)
-    labels = work_labels[inverse]
+    labels = _compiled.expand_labels(work_labels, inverse)
     if cfg.ground.refine:
         labels = refine_by_height(used, labels, height_m=cfg.ground.refine_height_m,
                                   ring_m=cfg.ground.ring_m, margin_m=cell_m, ground_normal=g_normal)
     # per cluster: members, box, robot filter
     candidates: list[tuple[float, float, float, npt.NDArray[np.int64], Box]] = []
     n_rejected = 0
-    obst_idx = np.flatnonzero(labels >= 0)
-    order = obst_idx[np.argsort(labels[obst_idx], kind="stable")]
-    _, starts = np.unique(labels[order], return_index=True)
-    ends = np.r_[starts[1:], len(order)] if len(starts) else starts
-    for s, e in zip(starts, ends, strict=True):
+    order, bounds = _compiled.group_by_label(labels)  # members by cluster id, ascending
+    for s, e in itertools.pairwise(bounds.tolist()):
+        if s == e:
+            continue
         members = order[s:e]
         obj = used[members]
         box = bounding_box(obj)
@@ -201,20 +212,19 @@ def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = No
     candidates.sort(key=lambda t: t[:3])
 
     # surface candidates: ground by the final labels and by the normal test
-    ground_idx = np.flatnonzero((labels == GROUND) & seg.is_ground[inverse])
-    ground_xyz = used[ground_idx]
+    candidate = (_compiled.ground_candidates(labels, seg.is_ground, inverse, GROUND) if candidates
+                 else np.zeros(0, dtype=bool))
     means = np.array([used[m].mean(axis=0) for *_, m, _ in candidates]).reshape(-1, 3)
     target = select_target(means, corridor_width_m=cfg.target.corridor_width_m,
                            max_range_m=cfg.target.max_range_m)
     obstacles = []
-    final = np.where(labels >= 0, LABEL_GROUND, labels).astype(np.int32)
+    final_of = np.full(len(bounds), LABEL_GROUND, dtype=np.int64)  # cluster id -> obstacle id
     for oid, (*_, members, box) in enumerate(candidates):
-        final[members] = oid
+        final_of[labels[members[0]]] = oid
         obj = used[members]
         mean = means[oid]
         ell = fit_ellipsoid(_member_centroids(obj, inverse[members]))
-        local, _ = _surface(cfg, ground_xyz, box)
-        surf_idx = ground_idx[local]
+        surf_idx, _ = _surface(cfg, used, candidate, box)
         n_surface = len(surf_idx)
         normal = _surface_normal(cfg, used[surf_idx], normals[inverse[surf_idx]])
         if n_surface == 0 or not np.isfinite(normal).all():
@@ -231,8 +241,23 @@ def compute_frame_features(xyz: npt.ArrayLike, config: FeatureConfig | None = No
             ny=angles.normal[1], nz=angles.normal[2], theta_rad=angles.theta_rad,
             slope_rad=angles.slope_rad, g=g, g_raw=g_raw,
             vpp_class=vpp_class(g, cfg.vpp.t_low, cfg.vpp.t_high)))
-    labels_out[kept_idx] = final
+    labels_out = _compiled.scatter_labels(n_in, LABEL_OUTSIDE, kept_idx, labels, final_of)
     return FrameFeatures(obstacles=tuple(obstacles), ground_normal=(float(g_normal[0]), float(g_normal[1]),
                                                                     float(g_normal[2])),
                          n_points_in=n_in, n_points_used=len(used), n_voxels=len(work),
                          n_rejected=n_rejected, target=target, labels=labels_out)
+
+
+def load_compiled_kernels() -> None:
+    """Load every compiled (numba) loop the kernels use, once per process.
+
+    Loops compile on first use and are cached on disk (next to the package, or in numba's user cache
+    directory when the package is read-only, or in ``NUMBA_CACHE_DIR``); each process then loads them
+    once, on its first frame. Call this before forking frame workers so they inherit the loaded code
+    instead of each loading it again; later calls return at once. The first call in a process with
+    an empty cache compiles everything (15 to 20 s); with a warm cache it takes some 0.5 s
+    (numba's import and start-up included).
+    """
+    from workbench.features import _compiled
+
+    _compiled.warm_up()

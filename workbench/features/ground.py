@@ -25,15 +25,14 @@ class GroundSegmentation:
 def ground_normal(normals: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Median normal (3,) of ``normals`` (N, 3): the component-wise median of the normals flipped to
     point up, normalised. NaN rows are ignored; with no valid normal the answer is +z."""
-    n = np.asarray(normals, dtype=np.float64)
+    from workbench.features import _compiled
+
+    n = np.ascontiguousarray(normals, dtype=np.float64)
     if n.ndim != 2 or n.shape[1] != 3:
         raise FeatureError(f"normals must be an (N, 3) array; got shape {n.shape}")
-    valid = np.isfinite(n).all(axis=1)
-    if not valid.any():
+    med = _compiled.median_up(n)
+    if not np.isfinite(med).all():
         return _UP.copy()
-    v = n[valid]
-    v = np.where(v[:, 2:3] < 0, -v, v)
-    med = np.median(v, axis=0)
     norm = float(np.linalg.norm(med))
     return med / norm if norm > 0 else _UP.copy()
 
@@ -45,13 +44,16 @@ def segment_ground(normals: npt.ArrayLike, cos_threshold: float = 0.85,
     ``normals`` (N, 3) unit vectors (NaN rows are never ground); ``normal`` overrides the ground
     normal (3,), which is otherwise :func:`ground_normal` of ``normals``.
     """
-    n = np.asarray(normals, dtype=np.float64)
+    from workbench.features import _compiled
+
+    n = np.ascontiguousarray(normals, dtype=np.float64)
+    if n.ndim != 2 or n.shape[1] != 3:
+        raise FeatureError(f"normals must be an (N, 3) array; got shape {n.shape}")
     g = ground_normal(n) if normal is None else np.asarray(normal, dtype=np.float64)
     if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) == 0:
         raise FeatureError(f"ground normal must be a finite non-zero 3-vector; got {g!r}")
     g = g / np.linalg.norm(g)
     if g[2] < 0:
         g = -g
-    with np.errstate(invalid="ignore"):
-        cos = np.abs(n @ g)
-    return GroundSegmentation(is_ground=np.asarray(cos >= cos_threshold), ground_normal=g)
+    is_ground = _compiled.ground_labels(n, np.ascontiguousarray(g), float(cos_threshold))
+    return GroundSegmentation(is_ground=is_ground, ground_normal=g)

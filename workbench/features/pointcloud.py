@@ -12,12 +12,9 @@ import numpy.typing as npt
 
 from workbench.core.errors import FeatureError
 
-__all__ = ["VoxelGrid", "as_points", "crop_points", "rigid_transform", "voxel_downsample"]
+__all__ = ["VoxelGrid", "as_points", "crop_points", "rigid_parts", "rigid_transform", "voxel_downsample"]
 
 FloatArray = npt.NDArray[np.floating]
-
-# A dense occupancy table is faster than sorting below this many cells (8 bytes each).
-_DENSE_CELLS_MAX = 16_000_000
 
 
 def as_points(xyz: npt.ArrayLike, name: str = "xyz") -> npt.NDArray[np.float64]:
@@ -39,6 +36,15 @@ def rigid_transform(xyz: npt.ArrayLike, matrix: npt.ArrayLike) -> FloatArray:
     matrix is not a rigid transform (rotation not orthonormal with det +1, last row not 0 0 0 1).
     """
     pts = as_points(xyz)
+    rot, trans = rigid_parts(matrix)
+    out = pts @ rot.T + trans
+    in_dtype = np.asarray(xyz).dtype
+    return out.astype(in_dtype if np.issubdtype(in_dtype, np.floating) else np.float64, copy=False)
+
+
+def rigid_parts(matrix: npt.ArrayLike) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Rotation (3, 3) and translation (3,) of a 4 x 4 rigid transform, checked as
+    :func:`rigid_transform` checks it."""
     m = np.asarray(matrix, dtype=np.float64)
     if m.shape != (4, 4):
         raise FeatureError(f"transform matrix must be 4 x 4; got shape {m.shape}")
@@ -47,19 +53,18 @@ def rigid_transform(xyz: npt.ArrayLike, matrix: npt.ArrayLike) -> FloatArray:
         raise FeatureError(f"transform matrix last row must be [0, 0, 0, 1]; got {m[3].tolist()}")
     if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
         raise FeatureError("transform matrix rotation part is not a proper rotation (orthonormal, det +1)")
-    out = pts @ rot.T + trans
-    in_dtype = np.asarray(xyz).dtype
-    return out.astype(in_dtype if np.issubdtype(in_dtype, np.floating) else np.float64, copy=False)
+    return np.ascontiguousarray(rot), np.ascontiguousarray(trans)
 
 
 def crop_points(xyz: npt.ArrayLike, x_m: tuple[float, float], y_m: tuple[float, float],
                 z_m: tuple[float, float]) -> npt.NDArray[np.bool_]:
     """Boolean mask (N,) of the finite points inside the closed box ``x_m x y_m x z_m`` (metres)."""
-    pts = as_points(xyz)
-    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
-    mask: npt.NDArray[np.bool_] = ((x >= x_m[0]) & (x <= x_m[1]) & (y >= y_m[0]) & (y <= y_m[1])
-                                   & (z >= z_m[0]) & (z <= z_m[1]))
-    return mask  # NaN compares false, so non-finite points are dropped too
+    from workbench.features import _compiled
+
+    pts = np.ascontiguousarray(as_points(xyz))
+    lo = np.array([x_m[0], y_m[0], z_m[0]], dtype=np.float64)
+    hi = np.array([x_m[1], y_m[1], z_m[1]], dtype=np.float64)
+    return _compiled.crop_mask(pts, lo, hi)  # NaN compares false, so non-finite points are dropped too
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,38 +93,37 @@ def voxel_downsample(xyz: npt.ArrayLike, voxel_m: float) -> VoxelGrid:
 
     Voxels are anchored at the frame origin (``floor(p / voxel_m)``). ``xyz`` (N, 3) must be finite.
     Runs in O(N) with a dense occupancy table when the occupied extent is small enough, otherwise
-    by sorting; both give the same result.
+    with a hash table and a sort of the occupied voxels; both give the same result.
     """
-    pts = as_points(xyz)
+    from workbench.features import _compiled
+
+    pts = np.ascontiguousarray(as_points(xyz))
     if not voxel_m > 0:
         raise FeatureError(f"voxel_m must be > 0; got {voxel_m!r}")
-    n = pts.shape[0]
-    if n == 0:
+    if pts.shape[0] == 0:
         empty = np.zeros((0, 3))
         return VoxelGrid(voxel_m, empty, np.zeros(0, np.int64), np.zeros((0, 3), np.int64),
                          np.zeros(0, np.int64))
-    if not np.isfinite(pts.sum()) and not np.isfinite(pts).all():
-        raise FeatureError("voxel_downsample needs finite points; crop or mask NaN/inf points first")
-    cols = np.ascontiguousarray(pts.T)  # per-axis reductions are much faster on contiguous rows
-    ijk = np.floor(cols * (1.0 / voxel_m)).astype(np.int64)
-    lo = ijk.min(axis=1)
-    rel = ijk - lo[:, None]
-    dims = rel.max(axis=1) + 1
-    flat = (rel[0] * dims[1] + rel[1]) * dims[2] + rel[2]
-    n_cells = int(dims[0]) * int(dims[1]) * int(dims[2])
-    if n_cells <= min(_DENSE_CELLS_MAX, 16 * n):  # a sparse table costs more than sorting
-        counts_all = np.bincount(flat, minlength=n_cells)
-        occupied = np.flatnonzero(counts_all)
-        remap = np.empty(n_cells, dtype=np.int64)
-        remap[occupied] = np.arange(occupied.size)
-        inverse = remap[flat]
-        counts = counts_all[occupied]
-    else:
-        occupied, inverse, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    m = occupied.size
-    sums = np.stack([np.bincount(inverse, weights=cols[a], minlength=m) for a in range(3)], axis=1)
-    centroids = sums / counts[:, None]
-    occ_rel = np.stack([occupied // (dims[1] * dims[2]), (occupied // dims[2]) % dims[1],
-                        occupied % dims[2]], axis=1)
-    return VoxelGrid(float(voxel_m), centroids, counts.astype(np.int64), occ_rel + lo,
-                     inverse.astype(np.int64))
+    try:
+        centroids, counts, ijk, inverse = _compiled.voxel_grid(pts, 1.0 / voxel_m,
+                                                                  _compiled.dense_cells(len(pts)))
+    except ValueError as err:
+        raise FeatureError("voxel_downsample needs finite points; crop or mask NaN/inf points first") from err
+    except OverflowError:  # more voxels in the bounding grid than int64 keys can number
+        centroids, counts, ijk, inverse = _sparse_voxels(pts, voxel_m)
+    return VoxelGrid(float(voxel_m), centroids, counts, ijk, inverse)
+
+
+def _sparse_voxels(pts: npt.NDArray[np.float64], voxel_m: float) -> tuple[
+        npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """:func:`voxel_downsample` by sorting voxel coordinates (any extent): centroids, counts, ijk,
+    inverse."""
+    cells = np.floor(pts * (1.0 / voxel_m))
+    if not bool((np.abs(cells) < 2.0**62).all()):
+        raise FeatureError(f"voxel_downsample: points up to {float(np.abs(pts).max())!r} m are too far "
+                           f"out for voxels of {voxel_m!r} m")
+    ijk, inverse, counts = np.unique(cells.astype(np.int64), axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    m = len(ijk)
+    sums = np.stack([np.bincount(inverse, weights=pts[:, a], minlength=m) for a in range(3)], axis=1)
+    return sums / counts[:, None], counts.astype(np.int64), ijk, inverse.astype(np.int64)

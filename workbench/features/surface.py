@@ -91,9 +91,27 @@ def robust_plane_normal(xyz: npt.ArrayLike, *, min_points: int = 3, min_spread_m
     (standard deviation) along their second principal axis: a thin strip of ground points (the front
     edge of a rock seen from afar) does not fix the tilt across it.
     """
-    pts = as_points(xyz)
+    from workbench.features import _compiled
+
+    pts = np.ascontiguousarray(as_points(xyz))
     if len(pts) < max(3, min_points):
         return np.full(3, np.nan)
+    if not np.isfinite(pts).all():
+        raise FeatureError("robust_plane_normal needs finite points")
+    h = max(3, math.ceil(keep * len(pts)))
+    normal, mid, status = _compiled.robust_plane(pts, h, steps, inlier_m, min_points)
+    if status == 2:  # no unique smallest direction somewhere on the way: LAPACK's choice decides
+        return _robust_plane_normal_numpy(pts, min_points=min_points, min_spread_m=min_spread_m,
+                                          inlier_m=inlier_m, keep=keep, steps=steps)
+    if status == 1 or float(np.sqrt(max(mid, 0.0))) < min_spread_m:
+        return np.full(3, np.nan)
+    return _up(normal)
+
+
+def _robust_plane_normal_numpy(pts: npt.NDArray[np.float64], *, min_points: int, min_spread_m: float,
+                               inlier_m: float, keep: float, steps: int) -> npt.NDArray[np.float64]:
+    """:func:`robust_plane_normal` with LAPACK's eigen solver (the formulation the compiled fit
+    follows; used where a covariance has no unique smallest direction)."""
 
     def fit(sel: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
                                                     npt.NDArray[np.float64]]:
