@@ -2,9 +2,9 @@
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint setup bench clean
+.PHONY: demo test test-latest lint lock setup bench clean
 
-$(STAMP): pyproject.toml scripts/setup.sh
+$(STAMP): pyproject.toml uv.lock scripts/setup.sh
 	bash scripts/setup.sh
 
 setup: $(STAMP)
@@ -13,12 +13,23 @@ demo: $(STAMP)
 	$(VENV)/bin/workbench demo
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check workbench tests bench
+	$(VENV)/bin/ruff check workbench tests bench scripts
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
 
 test: lint
 	$(VENV)/bin/pytest
+
+# The newest releases pyproject.toml allows, in a throwaway venv (not CI: needs the registry's newest state).
+test-latest: $(STAMP)
+	bash scripts/test_latest.sh
+
+# Bring uv.lock in line with pyproject.toml (keeping the other pins), then install it; with
+# UPGRADE=1 every package moves to the newest release its range allows. Commit a relock on its own,
+# after `make test` passed on it.
+lock: $(STAMP)
+	$(VENV)/bin/uv lock --python 3.11 $(if $(UPGRADE),--upgrade,)
+	bash scripts/setup.sh
 
 bench: $(STAMP)
 	for b in bench/bench_*.py; do $(VENV)/bin/python $$b || exit 1; done

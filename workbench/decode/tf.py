@@ -6,6 +6,7 @@ its parent frame; :meth:`TransformBuffer.lookup` composes such records along the
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, Final
@@ -130,12 +131,10 @@ def slerp(q0_xyzw: npt.ArrayLike, q1_xyzw: npt.ArrayLike, alpha: float) -> Float
         q1, dot = -q1, -dot
     if dot > 0.9995:  # nearly parallel: linear interpolation is exact enough and stable
         out = q0 + alpha * (q1 - q0)
-        res: FloatArray = out / np.linalg.norm(out)
-        return res
-    theta = np.arccos(min(dot, 1.0))
-    sin_theta = np.sin(theta)
-    res = (np.sin((1.0 - alpha) * theta) * q0 + np.sin(alpha * theta) * q1) / sin_theta
-    return res  # noqa: RET504 (typed name for mypy)
+        return np.asarray(out / np.linalg.norm(out), dtype=np.float64)
+    theta = float(np.arccos(min(dot, 1.0)))
+    out = (math.sin((1.0 - alpha) * theta) * q0 + math.sin(alpha * theta) * q1) / math.sin(theta)
+    return np.asarray(out, dtype=np.float64)
 
 
 # -- the transform tree -------------------------------------------------------------------------
