@@ -169,3 +169,33 @@ def test_fit_output_names_the_collinear_features_whose_signs_mean_nothing_alone(
     assert "cx" not in note
     assert "old_model" not in note
     assert collinearity_note({"cx": {"coef": 0.5, "vif": 1.2}}) == ""
+
+
+USAGE_ERRORS = {
+    "a misspelt command": (["ingets", "x"], "No such command 'ingets'"),
+    "a misspelt option": (["ingest", "x", "--stor", "y"], "No such option: --stor"),
+    "a bag format that does not exist": (["simulate", "--format", "ros3", "--out", "o"], "'ros3'"),
+    "a count that is not a number": (["simulate", "--runs", "two", "--out", "o"], "'--runs'"),
+    "a missing run": (["label", "undo"], "Missing argument"),
+    "a split that does not exist": (["fit", "--split", "sideways"], "'sideways'"),
+    "a missing SQL statement": (["query"], "Missing argument"),
+}
+
+
+@pytest.mark.parametrize("case", USAGE_ERRORS, ids=list(USAGE_ERRORS))
+def test_a_usage_error_exits_2_with_a_short_message_and_no_traceback(tmp_path: Path, case: str) -> None:
+    args, reason = USAGE_ERRORS[case]
+    res = subprocess.run([sys.executable, "-m", "workbench", *args], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=120)
+    assert res.returncode == 2, res.stderr
+    assert reason in res.stderr
+    assert "Traceback" not in res.stderr + res.stdout
+    assert len(res.stderr.strip().splitlines()) <= 5
+    assert not list(tmp_path.iterdir())  # nothing was created
+
+
+def test_traceback_flag_shows_the_traceback_of_a_usage_error(tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, "-m", "workbench", "--traceback", "ingets", "x"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert res.returncode != 0
+    assert "Traceback" in res.stderr

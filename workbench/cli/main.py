@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
-import click
 import typer
 
 from workbench import __version__
@@ -312,9 +311,9 @@ def demo(
     truth, fit the model and render the report."""
     from workbench.app.simulate import run_demo
 
-    res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh, on_stage=lambda s: typer.echo(f"== {s}"))
-    for r in res.ingest_results:
-        typer.echo(_status_line(r))
+    res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh, on_stage=lambda s: typer.echo(f"== {s}"),
+                   on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"),
+                   on_result=lambda r: typer.echo(_status_line(r)))
     import pyarrow as pa
 
     typer.echo("\nRuns in the store:")
@@ -355,19 +354,33 @@ def _register_commands() -> None:
 _register_commands()
 
 
+def _click_exception_type() -> type[Exception]:
+    """The base of the usage errors that typer's parser raises (``ClickException``).
+
+    Found from ``typer.BadParameter``, a public name in every typer release: before 0.2x it is click's
+    own class, later typer bundles a private copy of click whose classes are not click's (so a handler
+    for ``click.ClickException`` would never match and every usage error became a traceback)."""
+    for cls in typer.BadParameter.__mro__:
+        if cls.__name__ == "ClickException":
+            return cls
+    return typer.BadParameter  # pragma: no cover (every typer has a ClickException base)
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the command and exit with its status."""
+    """Console entry point: run the command and exit with its status.
+
+    Usage errors (unknown command or option, a bad value) print the usage line and the reason and
+    exit 2; :class:`~workbench.core.WorkbenchError` prints one line and exits with its code;
+    ``--traceback`` (or ``WORKBENCH_TRACEBACK=1``) re-raises either instead."""
     args = list(sys.argv[1:] if argv is None else argv)
     show_traceback = "--traceback" in args or os.environ.get("WORKBENCH_TRACEBACK") == "1"
     command = typer.main.get_command(app)
+    click_exception = _click_exception_type()
     try:
         rv = command.main(args=args, prog_name="workbench", standalone_mode=False)
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         code = exc.exit_code
-    except click.ClickException as exc:
-        exc.show()
-        code = exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Abort:
         echo_err("workbench: aborted")
         code = 130
     except WorkbenchError as exc:
@@ -378,6 +391,11 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         echo_err("workbench: interrupted")
         code = 130
+    except Exception as exc:
+        if not isinstance(exc, click_exception) or show_traceback:
+            raise
+        exc.show()  # type: ignore[attr-defined]
+        code = int(exc.exit_code)  # type: ignore[attr-defined]
     else:
         code = rv if isinstance(rv, int) else EXIT_OK
     sys.exit(code)
