@@ -8,6 +8,7 @@ fit, report) join it as their issues land.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import shutil
 import time
@@ -25,7 +26,7 @@ from workbench.app.report import make_report
 from workbench.core import SimError, load_config
 from workbench.features import PushConfig
 from workbench.sim import CAMPAIGN_FILE, BagFormatName, SimConfig, simulate_campaign, truth_path
-from workbench.store import STORE_FILE, Store
+from workbench.store import STORE_FILE, Store, write_json_atomic
 
 __all__ = ["DemoResult", "load_sim_config", "run_demo", "simulate"]
 
@@ -90,16 +91,53 @@ def _remove_old_demo(bags_dir: Path, store_dir: Path) -> None:
             shutil.rmtree(folder)
 
 
+DEMO_STATE_FILE = "demo-state.json"
+"""What the last demo fitted and rendered from (input fingerprints, metrics), beside its outputs."""
+
+
+def _demo_inputs(store_dir: Path, n_runs: int, seed: int) -> dict[str, str]:
+    """Fingerprints of everything the fit and the report are made from: the store's committed tables,
+    the current labels, the configs in force and the package version."""
+    from workbench import __version__
+    from workbench.app.label import export_labels
+    from workbench.core import config_hash
+
+    labels, _ = export_labels(store_dir, "csv")
+    return {"store": Store.open(store_dir, readonly=True).fingerprint(),
+            "labels": hashlib.blake2b(labels.encode(), digest_size=16).hexdigest(),
+            "model_setup": config_hash(ModelSetup()),
+            "campaign": f"{n_runs}:{seed}:{config_hash(SimConfig())}", "version": __version__}
+
+
+def _read_demo_state(out_dir: Path) -> dict[str, Any]:
+    try:
+        state = json.loads((out_dir / DEMO_STATE_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return state if isinstance(state, dict) else {}
+
+
+def _file_hash(path: Path) -> str | None:
+    try:
+        return hashlib.blake2b(path.read_bytes(), digest_size=16).hexdigest()
+    except OSError:
+        return None
+
+
 def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh: bool = False,
              on_stage: Callable[[str], None] | None = None,
-             on_done: Callable[[int, Path], None] | None = None) -> DemoResult:
+             on_done: Callable[[int, Path], None] | None = None,
+             on_result: Callable[[IngestResult], None] | None = None) -> DemoResult:
     """Simulate ``n_runs`` experiments to ``out_dir/bags``, ingest them into ``out_dir/store``
     (perception features and push events included), import the simulator's ground truth as labels,
     fit the model to ``out_dir/model.pkl`` and render ``out_dir/report.html`` and ``report.pdf``.
 
     A folder holding the same campaign is reused (nothing is simulated or ingested again); with
     ``fresh`` a previous demo's bags and store are deleted first (needed when the campaign differs,
-    e.g. after an upgrade changed the simulator's config)."""
+    e.g. after an upgrade changed the simulator's config). The fit and the report are made again only
+    when what they are made from changed (``demo-state.json`` records its fingerprints), so a second
+    demo on the same folder takes seconds. ``on_stage`` hears each stage as it starts, ``on_done``
+    each simulated bag and ``on_result`` each ingested bag as it finishes."""
     say = on_stage or (lambda _s: None)
     stage_s: dict[str, float] = {}
     bags_dir, store_dir = out_dir / "bags", out_dir / "store"
@@ -118,7 +156,7 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
     t = time.perf_counter()
     say(f"ingesting {len(bags)} bags into {store_dir}")
     results = ingest(bags, store_dir, IngestConfig(), jobs=jobs, perception=PerceptionConfig(),
-                     push=PushConfig())
+                     push=PushConfig(), on_result=on_result)
     stage_s["ingest"] = time.perf_counter() - t
     t = time.perf_counter()
     labels_csv = out_dir / "truth_labels.csv"
@@ -128,12 +166,27 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
     stage_s["label"] = time.perf_counter() - t
     t = time.perf_counter()
     model_path = out_dir / "model.pkl"
-    say(f"fitting the pushability model into {model_path}")
-    fit = fit_model(store_dir, ModelSetup(), model_path)
+    state = _read_demo_state(out_dir)
+    inputs = _demo_inputs(store_dir, n_runs, seed)
+    if state.get("fit_inputs") == inputs and state.get("model") == _file_hash(model_path):
+        say(f"the model in {model_path} was fitted from these very runs and labels: kept")
+        metrics: dict[str, Any] = state.get("metrics", {})
+    else:
+        say(f"fitting the pushability model into {model_path}")
+        metrics = fit_model(store_dir, ModelSetup(), model_path).evaluation.as_dict()
+        state = {"fit_inputs": inputs, "model": _file_hash(model_path), "metrics": metrics}
+        write_json_atomic(out_dir / DEMO_STATE_FILE, state)
     stage_s["fit"] = time.perf_counter() - t
     t = time.perf_counter()
-    say(f"rendering the report into {out_dir}")
-    report = make_report(store_dir, out_dir, model_path=model_path, fmt="both")
+    report_inputs = {**inputs, "model": state["model"]}
+    report_file = out_dir / "report.html"
+    if (state.get("report_inputs") == report_inputs and report_file.is_file()
+            and (out_dir / "report.pdf").is_file()):
+        say(f"the report in {out_dir} is of these very runs, labels and model: kept")
+    else:
+        say(f"rendering the report into {out_dir}")
+        report_file = make_report(store_dir, out_dir, model_path=model_path, fmt="both").files.main
+        write_json_atomic(out_dir / DEMO_STATE_FILE, {**state, "report_inputs": report_inputs})
     stage_s["report"] = time.perf_counter() - t
     store = Store.open(store_dir, readonly=True)
     summary = store.query(
@@ -145,5 +198,5 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
         "round(target.v * 1000, 2) AS volume_l, round(degrees(target.th), 1) AS theta_deg "
         "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
         "ORDER BY run").to_pylist()
-    return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path,
-                      fit.evaluation.as_dict(), n_labelled, report.files.main)
+    return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path, metrics, n_labelled,
+                      report_file)

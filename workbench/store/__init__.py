@@ -18,6 +18,7 @@ the current labels are the ``labels`` view of every DuckDB connection::
     store.query("SELECT run_id, terrain, valid FROM labels")
 """
 
+from workbench.store.atomic import write_json_atomic
 from workbench.store.batch import ColumnData, TableData
 from workbench.store.inputs import InputKey
 from workbench.store.labels import (
@@ -71,5 +72,6 @@ __all__ = [
     "label_view_schema",
     "labels_document",
     "tables_in_scope",
+    "write_json_atomic",
     "write_schema_files",
 ]

@@ -413,6 +413,24 @@ class Store:
         layout.check_name("run id", run_id)
         self._inputs.remember(key, run_id)
 
+    def fingerprint(self) -> str:
+        """A hash of every committed table file (path, size, modification time), 32 hex digits.
+
+        Committed units are renamed into place and never written in place, so the hash changes
+        exactly when a run or a run's derived tables are added, replaced or deleted; the label log
+        is not part of it (hash its current labels for that). Cheap: one ``stat`` per file."""
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=16)
+        for top in (layout.runs_dir(self.root), layout.features_dir(self.root)):
+            if not top.is_dir():
+                continue
+            for path in sorted(top.rglob("*")):
+                if path.is_file():
+                    st = path.stat()
+                    h.update(f"{path.relative_to(self.root)}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+        return h.hexdigest()
+
     def __repr__(self) -> str:
         return f"Store({str(self.root)!r}{', readonly' if self.readonly else ''})"
 
