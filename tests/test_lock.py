@@ -46,9 +46,8 @@ def test_the_lock_was_made_from_this_pyproject() -> None:
                  for d in locked["requires-dist"]}
     missing = _project_requirements() - from_lock
     stale = from_lock - _project_requirements()
-    assert not missing and not stale, (
-        f"pyproject.toml and uv.lock disagree (run `make lock`): only in pyproject {sorted(map(str, missing))}, "
-        f"only in the lock {sorted(map(str, stale))}")
+    assert not missing, f"in pyproject.toml but not in uv.lock (run `make lock`): {sorted(map(str, missing))}"
+    assert not stale, f"in uv.lock but not in pyproject.toml (run `make lock`): {sorted(map(str, stale))}"
 
 
 def test_every_locked_version_is_inside_the_ranges_of_pyproject() -> None:
@@ -63,15 +62,17 @@ def test_the_lock_is_for_linux_x86_64_and_python_3_11_with_hashes() -> None:
         if name == "workbench":
             continue
         wheels = pkg.get("wheels") or []
-        assert isinstance(wheels, list) and wheels, f"{name}: no wheel in the lock"
+        assert isinstance(wheels, list)
+        assert wheels, f"{name}: no wheel in the lock"
         assert all(str(w["hash"]).startswith("sha256:") for w in wheels), name
 
 
 def _locked_for_this_interpreter() -> dict[str, str]:
     """name -> version of every package the lock installs here (runtime + dev, markers evaluated)."""
     uv = Path(sys.prefix) / "bin" / "uv"
-    out = subprocess.run([str(uv), "export", "--frozen", "--extra", "dev", "--no-emit-project", "--no-hashes",
-                          "--no-header", "--no-annotate"], cwd=ROOT, capture_output=True, text=True, check=True)
+    cmd = [str(uv), "export", "--frozen", "--extra", "dev", "--no-emit-project", "--no-hashes", "--no-header",
+           "--no-annotate"]
+    out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True)
     pins: dict[str, str] = {}
     for line in out.stdout.splitlines():
         spec, _, marker = line.partition(";")
@@ -98,5 +99,5 @@ def test_the_venv_holds_exactly_the_locked_versions() -> None:
 
 @pytest.mark.skipif(not IN_PROJECT_VENV and not LATEST, reason="checks the environment the suite runs in")
 def test_pip_check_is_clean() -> None:
-    res = subprocess.run([sys.executable, "-m", "pip", "check"], capture_output=True, text=True)
+    res = subprocess.run([sys.executable, "-m", "pip", "check"], capture_output=True, text=True, check=False)
     assert res.returncode == 0, res.stdout + res.stderr

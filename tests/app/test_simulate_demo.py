@@ -52,8 +52,10 @@ def test_the_demo_simulates_ingests_and_summarises(tmp_path: Path) -> None:
     assert [r.status for r in again.ingest_results] == ["exists"] * 3
     assert again.bags == res.bags
     # ... and so are the model and the report, made from the very same runs and labels
-    assert any("kept" in s for s in stages if "model" in s) and any("kept" in s for s in stages if "report" in s)
-    assert again.report == res.report and again.report.stat().st_mtime_ns == report_mtime
+    assert any("kept" in s for s in stages if "model" in s)
+    assert any("kept" in s for s in stages if "report" in s)
+    assert again.report == res.report
+    assert again.report.stat().st_mtime_ns == report_mtime
     assert again.metrics == res.metrics
     # another label changes what the model is made from: fitted and rendered again
     from workbench.app.label import SetRequest, set_labels
@@ -64,7 +66,8 @@ def test_the_demo_simulates_ingests_and_summarises(tmp_path: Path) -> None:
     stages.clear()
     third = run_demo(3, tmp_path / "demo", jobs=1, on_stage=stages.append)
     assert not any("kept" in s for s in stages)
-    assert third.report is not None and third.report.stat().st_mtime_ns != report_mtime
+    assert third.report is not None
+    assert third.report.stat().st_mtime_ns != report_mtime
 
 
 def test_an_old_demo_of_another_campaign_is_refused_with_a_hint_and_replaced_with_fresh(

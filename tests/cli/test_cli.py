@@ -186,7 +186,7 @@ USAGE_ERRORS = {
 def test_a_usage_error_exits_2_with_a_short_message_and_no_traceback(tmp_path: Path, case: str) -> None:
     args, reason = USAGE_ERRORS[case]
     res = subprocess.run([sys.executable, "-m", "workbench", *args], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=120)
+                         cwd=tmp_path, timeout=120, check=False)
     assert res.returncode == 2, res.stderr
     assert reason in res.stderr
     assert "Traceback" not in res.stderr + res.stdout
@@ -196,6 +196,6 @@ def test_a_usage_error_exits_2_with_a_short_message_and_no_traceback(tmp_path: P
 
 def test_traceback_flag_shows_the_traceback_of_a_usage_error(tmp_path: Path) -> None:
     res = subprocess.run([sys.executable, "-m", "workbench", "--traceback", "ingets", "x"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+                         capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
     assert res.returncode != 0
     assert "Traceback" in res.stderr
