@@ -74,13 +74,22 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
     by_terrain: dict[str, list[float]] = {"uphill": [], "flat": [], "downhill": []}
     by_mass: list[tuple[float, float]] = []
     slopes: list[tuple[float, float]] = []  # (true, perceived) slope along the push, uphill positive
+    resolved: dict[str, bool] = {name: False for name, t in truth.items() if t["mass_kg"] >= 0.75}
     for row in rows:
-        t = truth[Path(row["source_path"]).name.split(".")[0]]
+        name = Path(row["source_path"]).name.split(".")[0]
+        t = truth[name]
         by_terrain[t["terrain"]].append(row["theta"])
         by_mass.append((t["mass_kg"], row["volume"]))
         if row["theta_surface"] is not None:  # frames with no surface points use the frame's ground normal
             slopes.append((t["slope_rad"], row["theta_surface"] - math.pi / 2))
-    assert len(rows) >= 16, "most runs have a target obstacle"
+            if name in resolved:
+                resolved[name] = True
+    # Every rock of 0.78 kg and more (15 of the 18 runs) is found as the target with surface points
+    # under it, in each of its runs (at least 10 of about 20 frames each, MuJoCo 4.0.1 and 4.2.0). The
+    # 0.5 kg rock (6 x 7 x 10 cm) is at the 200 x 170 camera's limit (README, known limits) and where
+    # it settles is chaotic: 4.0.1 found it in 3 runs (surface in 2), 4.2.0 in 1 (surface in none).
+    assert len(resolved) == 15
+    assert all(resolved.values()), [name for name, ok in resolved.items() if not ok]
     mean = {k: sum(v) / len(v) for k, v in by_terrain.items()}
     assert mean["uphill"] > mean["flat"] > mean["downhill"]
     assert abs(mean["flat"] - math.pi / 2) < math.radians(3)
@@ -92,7 +101,6 @@ def test_simulated_campaign_reproduces_the_studys_observations(campaign: list[Pa
     # each run's perceived slope follows the simulator's. On this campaign the robust, growing surface
     # gives r = 0.999 and at most 0.9 degrees off; the plain plane through the 1.5 times footprint gave
     # r = 0.93 and up to 10.6 degrees off (small rocks seen from afar have a few dozen surface points)
-    assert len(slopes) >= 16
     true, seen = np.array(slopes).T
     assert np.corrcoef(true, seen)[0, 1] > 0.98
     assert np.max(np.abs(seen - true)) < math.radians(3.0)

@@ -4,14 +4,17 @@ person sees in the real ATI Net F/T recording."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from workbench.core.errors import ConfigError, FeatureError
-from workbench.features.push import PushConfig, detect_pushes, moving_average
+from workbench.features.push import PushConfig, PushDetection, detect_pushes, moving_average
 
 T0_NS = 1_700_000_000_000_000_000
 REALBAGS = Path(__file__).resolve().parents[2] / ".." / "shared" / "realbags"
@@ -242,6 +245,125 @@ def test_bad_arrays_and_bad_config_values_are_errors() -> None:
         PushConfig(force_limit_n=0.0)
 
 
+def test_a_peak_after_the_last_sample_above_the_threshold_is_measured_not_an_error() -> None:
+    # Issue 13 (workbench demo --seed 1, run sim_downhill_rock5_run053): a 0.5 kg rock sliding
+    # downhill needs about 0.4 N, just under the 0.5 N threshold, so the force chatters across it.
+    # Two crossings 50 ms apart make a push; the force stays out of the noise band after them, so its
+    # end walks on past a later, higher crossing too short to be a push of its own: that peak lay after
+    # the push's last sample above the threshold and the release search raised IndexError.
+    rate_hz, noise_n = 500.0, 0.01
+    t = np.arange(0.0, 3.0, 1 / rate_hz)
+    mag = np.where((t >= 1.0) & (t < 2.0), 0.4, 0.0)
+    for start_s, top_n in ((1.20, 0.7), (1.27, 0.7), (1.60, 0.9)):  # 20 ms each
+        mag[(t >= start_s) & (t < start_s + 0.02)] = top_n
+    force = np.column_stack([mag, np.zeros_like(t), np.zeros_like(t)]) + np.array([0.3, -0.2, 4.1])
+    force += np.random.default_rng(53).normal(scale=noise_n, size=force.shape)
+    stamp = T0_NS + np.round(t * 1e9).astype(np.int64)
+    [ev] = detect_pushes(stamp, force).events
+    assert abs(ev.onset_ns - (T0_NS + 1_000_000_000)) <= 20_000_000
+    assert abs(ev.peak_ns - (T0_NS + 1_610_000_000)) <= 20_000_000
+    assert ev.f_max_n == pytest.approx(0.9, rel=0.05)
+    assert ev.trigger_ns <= ev.peak_ns <= ev.end_ns
+    assert abs(ev.end_ns - (T0_NS + 2_000_000_000)) <= 20_000_000
+
+
+# --- any trace at all ---------------------------------------------------------------------------------
+
+_PERIODS_NS = (1_000_000, 2_000_000, 10_000_000)
+
+
+@st.composite
+def _stamps(draw: st.DrawFn, n: int) -> np.ndarray:
+    period = draw(st.sampled_from(_PERIODS_NS))
+    t = T0_NS + np.arange(n, dtype=np.int64) * period
+    kind = draw(st.sampled_from(["regular", "gaps", "shuffled", "duplicates", "random"]))
+    if n == 0 or kind == "regular":
+        return t
+    if kind == "gaps":
+        for j in draw(st.lists(st.integers(0, n - 1), max_size=4)):
+            t[j:] += draw(st.sampled_from([40 * period, 2_000_000_000, 10**12]))
+    elif kind == "shuffled":
+        t = t[np.random.default_rng(draw(st.integers(0, 2**16))).permutation(n)]
+    elif kind == "duplicates":
+        t = t // (period * draw(st.sampled_from([2, 5, 1000]))) * period
+    else:  # anywhere on the int64 clock (differences still fit in int64)
+        t = np.asarray(draw(st.lists(st.integers(-4 * 10**18, 4 * 10**18), min_size=n, max_size=n)),
+                       dtype=np.int64)
+    return t
+
+
+@st.composite
+def _force_traces(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps and forces: a resting sensor with bias and noise, then up to four disturbances; or a
+    light contact chattering about the threshold after a quiet tare window (issue 13's shape, rare
+    among arbitrary draws)."""
+    light = draw(st.booleans())
+    n = 2500 if light else draw(st.sampled_from([0, 1, 2, 5, 6, 7, 50, 400, 2500]))
+    t = T0_NS + np.arange(n, dtype=np.int64) * 2_000_000 if light else draw(_stamps(n))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    bias = np.asarray(draw(st.tuples(*[st.floats(-20, 20)] * 3)))
+    noise = 0.07 if light else draw(st.sampled_from([0.0, 0.01, 0.07, 0.15, 2.0]))
+    f = bias + rng.normal(scale=noise, size=(n, 3)) if noise else np.tile(bias, (n, 1))
+    if light:
+        a, k = draw(st.integers(300, 1500)), draw(st.integers(5, 60))
+        wobble = np.convolve(rng.normal(size=n - a + k), np.ones(k) / np.sqrt(k), "valid")[: n - a]
+        f[a:, draw(st.integers(0, 2))] += 0.42 + 0.1 * wobble
+    for _ in range(draw(st.integers(0, 4)) if n else 0):
+        shape = draw(st.sampled_from(["push", "step", "spike", "nan", "inf", "huge", "ends_mid_push",
+                                      "chatter"]))
+        a = draw(st.integers(0, n - 1))
+        b = draw(st.integers(a, n - 1))
+        amp = draw(st.sampled_from([0.3, 0.5, 0.51, 5.0, 20.0, 1e6]))
+        axis = draw(st.integers(0, 2))
+        if shape == "push":
+            f[a:b + 1, axis] += amp * np.sin(np.linspace(0, np.pi, b - a + 1))
+        elif shape == "step":
+            f[a:, axis] += amp
+        elif shape == "spike":
+            f[a, axis] += amp
+        elif shape == "nan":
+            f[a:b + 1, axis] = np.nan
+        elif shape == "inf":
+            f[a, axis] = draw(st.sampled_from([np.inf, -np.inf, 1e300]))
+        elif shape == "huge":
+            f[a:b + 1] = 1e6
+        elif shape == "ends_mid_push":
+            f[a:, axis] += np.linspace(0, amp, n - a)
+        else:  # a light contact wobbling about the 0.5 N threshold (the issue 13 shape)
+            k = int(draw(st.integers(5, 60)))
+            wobble = np.convolve(rng.normal(size=b - a + k), np.ones(k) / np.sqrt(k), "valid")[: b - a + 1]
+            f[a:b + 1, axis] += 0.42 + 0.1 * wobble
+    return t, f
+
+
+_CONFIGS = st.builds(
+    PushConfig, tare=st.sampled_from(["start", "local"]), smooth_s=st.sampled_from([0.0, 0.02, 0.5]),
+    backtrack=st.booleans(), min_duration_s=st.sampled_from([0.0, 0.05]),
+    merge_gap_s=st.sampled_from([0.0, 0.1, 5.0]))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_force_traces(), _CONFIGS)
+def test_the_detector_never_raises_on_any_trace_and_its_events_are_well_formed(
+        trace: tuple[np.ndarray, np.ndarray], config: PushConfig) -> None:
+    stamp, force = trace
+    det = detect_pushes(stamp, force, config)
+    kept = stamp[(np.abs(force) <= 1e9).all(axis=1)] if stamp.size else stamp
+    previous_end = None
+    for k, ev in enumerate(det.events):
+        assert ev.event == k
+        assert kept.min() <= ev.onset_ns <= ev.trigger_ns <= ev.peak_ns <= ev.end_ns <= kept.max()
+        assert previous_end is None or ev.onset_ns >= previous_end  # in time order, not overlapping
+        previous_end = ev.end_ns
+        for value in (ev.f_max_n, ev.f_max_raw_n, ev.plateau_n, ev.plateau_s, ev.duration_s, ev.noise_n):
+            assert math.isfinite(value)
+        assert ev.f_max_n > ev.threshold_n
+        assert ev.plateau_s >= 0
+        assert ev.duration_s >= 0
+        assert ev.n_samples >= 1
+    assert det.f_max_n is None or math.isfinite(det.f_max_n)
+
+
 # --- the real ATI Net F/T recording ------------------------------------------------------------
 #
 # /work/shared/realbags/ros1-pnpush-netft/ft_test.bag: /netft_data at 100 Hz (1340 samples over
@@ -312,31 +434,75 @@ def test_the_real_ati_pushes_are_found_without_the_filter_too() -> None:
     assert [round(e.f_max_n, 2) for e in det.events] == [2.70, 5.58, 3.14, 4.75, 4.36]
 
 
-def test_on_simulated_pushes_the_filtered_peak_is_nearer_the_clean_force_than_the_raw_peak() -> None:
+# --- simulated pushes ------------------------------------------------------------------------------
+#
+# Twelve runs of the campaign with seed 5 (every study rock, uphill and flat). A rock that slides or
+# tips is chaotic (README, known limits): MuJoCo 4.0.1 and 4.2.0 settle the rocks a few centimetres
+# apart and their pushes differ (4.2.0 tips the 1.2 kg rock of run 3 off the tool: the noise-free
+# force falls to 0.06 N for 80 ms, two contacts, two events). So these tests assert what holds for
+# every trajectory, with margins measured under both releases (issue 12):
+#
+#   release  median |f_max / clean - 1|  filtered / raw   filtered nearer   events <= contacts
+#            filtered      raw           (medians)        (of 12 runs)
+#   4.0.1    0.89 %        2.6 %         0.34             11                 all 12
+#   4.2.0    0.63 %        2.2 %         0.28             10                 all 12
+#
+# The filtered peak misses most on sharp breakaway peaks (which it lowers): at worst 3.8 % (4.0.1) and
+# 5.5 % (4.2.0), on the 5.12 kg rock sliding on flat ground.
+SIM_RUNS = range(12)
+
+
+@dataclass(frozen=True)
+class SimulatedPush:
+    clean_n: float
+    detection: PushDetection
+    contacts: int
+    moved: bool
+
+
+@pytest.fixture(scope="module")
+def simulated_pushes() -> list[SimulatedPush]:
     from workbench.sim import SimConfig
     from workbench.sim.experiment import simulate_experiment
 
-    errors = []
-    for index in (0, 3, 9, 11):  # held at the limit, slid, slid, light rock
+    out = []
+    for index in SIM_RUNS:
         run = simulate_experiment(SimConfig(), 5, index)
         w = run.wrench
-        clean = float(np.linalg.norm(w.force_clean_n - w.force_clean_n[0], axis=1).max())
-        det = detect_pushes(w.stamp_ns, w.force_n)
-        f_max, f_max_raw = det.f_max_n, max(e.f_max_raw_n for e in det.events)
-        assert f_max is not None
-        errors.append((abs(f_max / clean - 1), abs(f_max_raw / clean - 1)))
-        guesses = {e.outcome_guess for e in det.events}
-        assert ("moved" if run.truth["moved"] else "not_moved") in guesses
-        # one push per run; the light rock (index 11) can slide away from the tool and be caught again,
-        # but never gives more events than there are separate contacts in the noise-free force
-        contacts = _contacts(w.stamp_ns, np.linalg.norm(w.force_clean_n - w.force_clean_n[0], axis=1))
-        if index == 11:
-            assert 1 <= len(det.events) <= contacts
-        else:
-            assert len(det.events) == 1
-    filtered, raw = np.mean(errors, axis=0)
-    assert filtered < 0.015
-    assert filtered < raw
+        clean = np.linalg.norm(w.force_clean_n - w.force_clean_n[0], axis=1)
+        out.append(SimulatedPush(float(clean.max()), detect_pushes(w.stamp_ns, w.force_n),
+                                 _contacts(w.stamp_ns, clean), bool(run.truth["moved"])))
+    return out
+
+
+@pytest.mark.slow
+def test_on_simulated_pushes_the_filtered_peak_is_nearer_the_clean_force_than_the_raw_peak(
+        simulated_pushes: list[SimulatedPush]) -> None:
+    filtered, raw = [], []
+    for push in simulated_pushes:
+        assert push.detection.f_max_n is not None
+        filtered.append(abs(push.detection.f_max_n / push.clean_n - 1))
+        raw.append(abs(max(e.f_max_raw_n for e in push.detection.events) / push.clean_n - 1))
+    f, r = np.asarray(filtered), np.asarray(raw)
+    assert np.median(f) < 0.02  # 0.6 to 0.9 %
+    assert np.median(f) < 0.6 * np.median(r)  # 0.28 to 0.34
+    assert np.count_nonzero(f < r) >= 2 * f.size // 3  # 10 or 11 of 12
+    assert f.max() < 0.10  # a sharp breakaway peak is lowered by the filter: 3.8 to 5.5 %
+
+
+@pytest.mark.slow
+def test_every_simulated_push_is_found_once_per_contact_and_its_outcome_is_guessed(
+        simulated_pushes: list[SimulatedPush]) -> None:
+    for push in simulated_pushes:
+        events = push.detection.events
+        # a rock can slide or tip away from the tool and be caught again: never more events than
+        # there are separate contacts in the noise-free force, and never none
+        assert 1 <= len(events) <= push.contacts
+        assert ("moved" if push.moved else "not_moved") in {e.outcome_guess for e in events}
+        if not push.moved:  # held at the force limit: the contact cannot break, one push
+            assert len(events) == 1
+            assert events[0].outcome_guess == "not_moved"
+    assert sum(not p.moved for p in simulated_pushes) >= 3  # the held case is exercised
 
 
 def _contacts(stamp_ns: np.ndarray, force: np.ndarray, level: float = 0.5, gap_s: float = 0.05) -> int:

@@ -37,7 +37,8 @@ returns every push it finds, with the run's health notes. The steps:
 Health (warnings, never exceptions for bad data): no samples, a flat signal (the sensor is not
 connected or not publishing real data), a saturated sensor (an axis pinned at its extreme value for
 ``saturation_samples`` samples, or beyond ``sensor_range_n``: the peak is then a lower bound), no
-push found, a tare window that is not quiet, non-finite samples dropped, stamps out of order.
+push found, a tare window that is not quiet, non-finite (or beyond 1e9 N) samples dropped, stamps
+out of order. No trace of the right shape and dtype makes the detector raise (property-tested).
 """
 
 from __future__ import annotations
@@ -64,6 +65,8 @@ _NONNEG = Interval(float, 0, None)
 _FRACTION = Interval(float, 0, 1, closed="neither")
 _MIN_TARE_SAMPLES = 3
 _RELEASE_FRACTION = 0.8
+#: No force sensor reads a giganewton: larger values are corrupt samples (their sums overflow).
+_MAX_FORCE_N = 1e9
 
 
 @dataclass(frozen=True)
@@ -265,10 +268,11 @@ def detect_pushes(stamp_ns: npt.ArrayLike, force_n: npt.ArrayLike,
     warnings: list[str] = []
     if t.size == 0:
         return _empty(["no force samples: the run has no wrench data"], 0)
-    finite = np.isfinite(f).all(axis=1)
-    if not finite.all():
-        warnings.append(f"{int((~finite).sum())} force sample(s) with NaN or infinite values dropped")
-        t, f = t[finite], f[finite]
+    valid = (np.abs(f) <= _MAX_FORCE_N).all(axis=1)  # False for NaN and infinities too
+    if not valid.all():
+        warnings.append(f"{int((~valid).sum())} force sample(s) with NaN, infinite or impossible "
+                        f"(beyond {_MAX_FORCE_N:g} N) values dropped")
+        t, f = t[valid], f[valid]
         if t.size == 0:
             return _empty([*warnings, "no finite force samples"], 0)
     if np.any(np.diff(t) < 0):
@@ -362,6 +366,12 @@ def _measure(t: npt.NDArray[np.int64], f: FloatArray, fs: FloatArray, a: int, b:
     end = last
     while end + 1 < limit and mag[end + 1] > level:
         end += 1
+    # The walks may pass samples above the threshold outside [a, b] (a run too short to be a push of
+    # its own, or one that only the local tare lifts over it): they are part of this push, so the
+    # trigger and the last sample above the threshold are taken over [onset, end], which keeps
+    # trigger <= peak <= last (a peak past ``last`` broke the release search: issue 13).
+    above = onset + np.flatnonzero(mag[onset:end + 1] > threshold)
+    trigger, last = int(above[0]), int(above[-1])
     span = slice(onset, end + 1)
     peak = onset + int(np.argmax(mag[span]))
     f_max = float(mag[peak])
