@@ -342,9 +342,10 @@ def demo(
 
 
 def _register_commands() -> None:
-    from workbench.cli import cmd_config, cmd_label, cmd_model, cmd_replay, cmd_report
+    from workbench.cli import cmd_check, cmd_config, cmd_label, cmd_model, cmd_replay, cmd_report
 
     cmd_model.register(app)
+    cmd_check.register(app)
     cmd_report.register(app)
     cmd_replay.register(app)
     app.add_typer(cmd_label.label_app, name="label")

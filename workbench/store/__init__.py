@@ -20,6 +20,7 @@ the current labels are the ``labels`` view of every DuckDB connection::
 
 from workbench.store.atomic import write_json_atomic
 from workbench.store.batch import ColumnData, TableData
+from workbench.store.check import Problem, StoreCheck, set_aside, verify_store
 from workbench.store.inputs import InputKey
 from workbench.store.labels import (
     LABEL_FIELDS,
@@ -63,15 +64,19 @@ __all__ = [
     "LabelField",
     "LabelLog",
     "LabelValue",
+    "Problem",
     "RunWriter",
     "Scope",
     "Store",
+    "StoreCheck",
     "TableData",
     "TableSchema",
     "WriteResult",
     "label_view_schema",
     "labels_document",
+    "set_aside",
     "tables_in_scope",
+    "verify_store",
     "write_json_atomic",
     "write_schema_files",
 ]

@@ -90,6 +90,18 @@ class InputCache:
             raise StoreError(msg) from err
         return None if row is None else str(row[0])
 
+    def path_of(self, run_id: str) -> str | None:
+        """The most recently remembered input path of ``run_id``, or None."""
+        if not self.path.exists():
+            return None
+        try:
+            with closing(self._connect()) as con:
+                row = con.execute("SELECT realpath FROM inputs WHERE run_id = ? ORDER BY rowid DESC LIMIT 1",
+                                  (run_id,)).fetchone()
+        except sqlite3.DatabaseError:
+            return None  # a damaged cache: the check reports it
+        return None if row is None else str(row[0])
+
     def remember(self, key: InputKey, run_id: str) -> None:
         """Remember ``key -> run_id`` (replacing an older entry for the same key)."""
         if self.readonly:

@@ -30,6 +30,7 @@ __all__ = [
     "MANIFEST_FILE",
     "STORE_FILE",
     "check_name",
+    "damaged_path",
     "features_dir",
     "features_run_dir",
     "inputs_db",
@@ -66,6 +67,8 @@ LAYOUT: Final[dict[str, tuple[str, str]]] = {
     "staging_old": ("staging/{stem}.old", "a unit being replaced (where directories cannot be exchanged "
                                           "atomically); put back by the sweeper if the replace died"),
     "staging_deleted": ("staging/{stem}.deleted", "a unit being deleted, awaiting removal"),
+    "damaged": ("damaged/{stem}.{ns}/", "a damaged unit set aside by 'workbench check --repair' before it "
+                                        "is computed again (kept for inspection; delete it at will)"),
     "lock": ("locks/{stem}.lock", "fcntl.flock lock held while a unit is written, replaced or deleted"),
     "inputs": ("inputs.sqlite", "cache (realpath, size_bytes, mtime_ns) -> run_id so re-ingest can skip "
                                 "hashing; safe with concurrent writers"),
@@ -141,6 +144,10 @@ def manifest_path(unit: Path) -> Path:
 
 def table_file(unit: Path, table: str) -> Path:
     return unit / f"{table}.parquet"
+
+
+def damaged_path(root: Path, stem: str, ns: int) -> Path:
+    return root / "damaged" / f"{stem}.{ns}"
 
 
 def lock_path(root: Path, stem: str) -> Path:
