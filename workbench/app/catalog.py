@@ -22,9 +22,12 @@ def list_runs(store_root: Path) -> pa.Table:
     return store.query(f"SELECT {cols}, warnings FROM runs ORDER BY ingested_at_ns, run_id")
 
 
-def run_query(store_root: Path, sql: str) -> pa.Table:
-    """Run DuckDB SQL over the store's tables (each table is a view by its name)."""
-    return Store.open(store_root, readonly=True).query(sql)
+def run_query(store_root: Path, sql: str, *, allow_write: bool = False) -> pa.Table:
+    """Run DuckDB SQL over the store's tables (each table is a view by its name).
+
+    Read-only unless ``allow_write`` (see :meth:`Store.query`): statements that write, attach,
+    install or read outside the store raise a :class:`StoreError` subclass with exit code 2."""
+    return Store.open(store_root, readonly=True).query(sql, allow_write=allow_write)
 
 
 def export_table(store_root: Path, table: str, fmt: Literal["parquet", "csv", "json"], out: Path) -> int:

@@ -243,11 +243,17 @@ def query(
     sql: Annotated[str, typer.Argument(help="DuckDB SQL; tables are views by their names.")],
     store: StoreOpt = DEFAULT_STORE,
     fmt: Annotated[OutFormat, typer.Option("--format", help="table, csv or json.")] = OutFormat.table,
+    allow_write: Annotated[bool, typer.Option(
+        "--allow-write", help="Run any DuckDB statement (COPY TO, ATTACH, INSTALL, files anywhere). "
+        "Risky: it can overwrite or empty the store's own files.")] = False,
 ) -> int:
-    """Run SQL over the store's tables (runs, topics, frames, wrench, obstacles, push_events, labels, ...)."""
+    """Run SQL over the store's tables (runs, topics, frames, wrench, obstacles, push_events, labels, ...).
+
+    Read-only by default: statements that write files, attach databases, install extensions or read
+    files outside the store are refused (exit 2)."""
     from workbench.app.catalog import run_query
 
-    typer.echo(format_table(run_query(store, sql), fmt.value))
+    typer.echo(format_table(run_query(store, sql, allow_write=allow_write), fmt.value))
     return EXIT_OK
 
 

@@ -22,7 +22,14 @@ from workbench.store.inputs import InputCache, InputKey
 from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, TableSchema
-from workbench.store.views import create_views, register_labels, sql_string
+from workbench.store.views import (
+    QueryRefusedError,
+    check_read_only,
+    create_views,
+    lock_down,
+    register_labels,
+    sql_string,
+)
 from workbench.store.writer import RunWriter, recover_unit
 
 if TYPE_CHECKING:
@@ -283,15 +290,22 @@ class Store:
             return schema.empty()
         return pa.concat_tables(parts) if len(parts) > 1 else parts[0]
 
-    def connect(self) -> duckdb.DuckDBPyConnection:
+    def connect(self, *, allow_write: bool = False) -> duckdb.DuckDBPyConnection:
         """An in-memory DuckDB connection with one view per table over the committed Parquet files,
-        and the ``labels`` view of the current labels (a snapshot taken now)."""
+        and the ``labels`` view of the current labels (a snapshot taken now).
+
+        The connection is locked down (see :func:`~workbench.store.views.lock_down`): it reads files
+        only under the store's ``runs/`` and ``features/`` folders, opens no other file, database or
+        extension, and its settings cannot be changed. It can still register Arrow tables and make
+        temporary views. ``allow_write`` leaves DuckDB's full access on (nothing protects the store)."""
         import duckdb  # heavy: kept out of 'workbench --help'
 
         con = duckdb.connect(":memory:")
         try:
             create_views(con, self.root)
             register_labels(con, self.labels.table())
+            if not allow_write:
+                lock_down(con, self.root)
         except duckdb.Error as err:
             con.close()
             raise StoreError(f"cannot read the store at {self.root} ({_one_line(err)})") from err
@@ -300,14 +314,26 @@ class Store:
             raise
         return con
 
-    def query(self, sql: str) -> pa.Table:
-        """Run ``sql`` over the table views; StoreError with DuckDB's message for bad SQL."""
+    def query(self, sql: str, *, allow_write: bool = False) -> pa.Table:
+        """Run ``sql`` over the table views; StoreError with DuckDB's message for bad SQL.
+
+        Read-only unless ``allow_write``: a statement that is not a query (COPY, ATTACH, INSTALL,
+        SET, CREATE, INSERT, ...) raises :class:`~workbench.store.views.QueryRefusedError` before
+        anything runs, and so does reading a file outside the store (on a :meth:`connect`
+        connection). With ``allow_write`` any DuckDB statement runs, including ones that overwrite
+        the store's files."""
         import duckdb
 
-        con = self.connect()
+        con = self.connect(allow_write=allow_write)
         try:
+            if not allow_write:
+                check_read_only(con, sql)
             rel = con.sql(sql)
             return pa.table({}) if rel is None else rel.to_arrow_table()
+        except duckdb.PermissionException as err:
+            raise QueryRefusedError(f"query refused: {_one_line(err)}; the store is queried read-only and "
+                                    "only its own files can be read; pass --allow-write to lift this"
+                                    ) from err
         except duckdb.Error as err:
             raise StoreError(f"query failed: {_one_line(err)}") from err
         finally:

@@ -1,7 +1,9 @@
-"""DuckDB views over the committed Parquet files, one per table (empty typed views when no file yet)."""
+"""DuckDB views over the committed Parquet files, one per table (empty typed views when no file yet),
+and the read-only lockdown of a connection that runs other people's SQL over them."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,7 +16,16 @@ from workbench.store.schemas import TABLES, TableSchema
 if TYPE_CHECKING:
     import duckdb
 
-__all__ = ["LABELS_VIEW", "create_views", "duckdb_type", "register_labels", "sql_string"]
+__all__ = [
+    "LABELS_VIEW",
+    "QueryRefusedError",
+    "check_read_only",
+    "create_views",
+    "duckdb_type",
+    "lock_down",
+    "register_labels",
+    "sql_string",
+]
 
 _SIMPLE = {
     pa.string(): "VARCHAR",
@@ -90,3 +101,97 @@ def register_labels(con: duckdb.DuckDBPyConnection, labels: pa.Table) -> None:
     once per connection: the view is a snapshot taken when the connection opens.
     """
     con.register(LABELS_VIEW, labels)
+
+
+class QueryRefusedError(StoreError):
+    """A read-only query asked to write, attach, install or reach outside the store (a usage error)."""
+
+    exit_code = 2
+
+
+# DESCRIBE, SHOW, SUMMARIZE, VALUES, WITH, FROM-first queries and PIVOT ... IN (...) parse as SELECT
+_READ_PRAGMAS = frozenset({
+    "collations", "database_list", "database_size", "functions", "platform", "show", "show_databases",
+    "show_tables", "show_tables_expanded", "storage_info", "table_info", "user_agent", "version",
+})
+_LEAD = r"(?:\s+|--[^\n]*(?:\n|$)|/\*.*?\*/)*"  # whitespace and comments before a keyword
+_EXPLAIN = re.compile(_LEAD + r"EXPLAIN\b\s*(?:ANALY[SZ]E\b|\([^()]*\))?", re.IGNORECASE | re.DOTALL)
+_PRAGMA = re.compile(_LEAD + r"PRAGMA\s+([A-Za-z_][A-Za-z0-9_]*)", re.IGNORECASE | re.DOTALL)
+_WHAT = {
+    "COPY": "COPY writes or reads files",
+    "COPY_DATABASE": "COPY FROM DATABASE writes a database",
+    "EXPORT": "EXPORT DATABASE writes files",
+    "ATTACH": "ATTACH opens a database file",
+    "DETACH": "DETACH changes the attached databases",
+    "LOAD": "INSTALL and LOAD add extensions",
+    "EXTENSION": "extension statements add code",
+    "SET": "SET and USE change settings",
+    "VARIABLE_SET": "SET VARIABLE changes state",
+}
+_REFUSED_HINT = ("the store is queried read-only (SELECT, WITH, EXPLAIN, DESCRIBE, SHOW, SUMMARIZE and "
+                 "PRAGMA table_info are allowed); pass --allow-write to run any DuckDB statement (it can "
+                 "overwrite the store's files)")
+
+
+def _first_line(text: str) -> str:
+    flat = " ".join(text.split())
+    return flat if len(flat) <= 80 else flat[:77] + "..."
+
+
+def _check_statement(con: duckdb.DuckDBPyConnection, text: str, depth: int = 0) -> None:
+    import duckdb
+
+    try:
+        statements = con.extract_statements(text)
+    except duckdb.Error as err:  # the caller runs it and reports DuckDB's own parse error
+        if depth == 0:
+            return
+        raise QueryRefusedError(f"cannot check {_first_line(text)!r} ({str(err).splitlines()[0]}); "
+                                f"{_REFUSED_HINT}") from err
+    for statement in statements:
+        kind = statement.type.name
+        sql = statement.query
+        if kind == "SELECT":
+            continue
+        if kind == "EXPLAIN" and depth < 4 and (m := _EXPLAIN.match(sql)) and sql[m.end():].strip():
+            _check_statement(con, sql[m.end():], depth + 1)  # EXPLAIN ANALYZE runs its statement
+            continue
+        if kind == "PRAGMA" and (m := _PRAGMA.match(sql)) and m.group(1).lower() in _READ_PRAGMAS:
+            continue
+        what = _WHAT.get(kind, f"{kind.replace('_', ' ')} statements change state")
+        raise QueryRefusedError(f"refused {_first_line(sql)!r} ({what}): {_REFUSED_HINT}")
+
+
+def check_read_only(con: duckdb.DuckDBPyConnection, sql: str) -> None:
+    """Raise :class:`QueryRefusedError` unless every statement of ``sql`` only reads.
+
+    Allowed: SELECT (with WITH, VALUES, DESCRIBE, SHOW, SUMMARIZE, which DuckDB parses as SELECT),
+    EXPLAIN [ANALYZE] of an allowed statement, and the PRAGMAs that list the catalog. Everything
+    else (COPY, EXPORT, ATTACH, INSTALL, LOAD, SET, CREATE, INSERT, UPDATE, DELETE, DROP, ...) is
+    refused. SQL that does not parse passes: running it gives DuckDB's parse error.
+    """
+    _check_statement(con, sql)
+
+
+def _readable_dirs(root: Path) -> list[Path]:
+    """The folders a read-only connection may read: those holding the committed table files."""
+    return [layout.runs_dir(root), layout.features_dir(root)]
+
+
+def lock_down(con: duckdb.DuckDBPyConnection, root: Path) -> None:
+    """Confine ``con`` to reading the store under ``root``, for good.
+
+    After :func:`create_views`: files can be read only under the store's ``runs/`` and ``features/``
+    folders (``allowed_directories``), no other file, URL or database can be opened and no extension
+    installed or loaded (``enable_external_access = false``, no auto-install or auto-load), and the
+    configuration is locked (``lock_configuration``) so no statement can undo it. It does not stop a
+    ``COPY ... TO`` into those folders: :func:`check_read_only` refuses writing statements.
+    """
+    allowed = ", ".join(sql_string(str(d) + "/") for d in _readable_dirs(root))
+    for setting in (f"SET allowed_directories = [{allowed}]",
+                    "SET autoinstall_known_extensions = false",
+                    "SET autoload_known_extensions = false",
+                    "SET allow_persistent_secrets = false",
+                    "SET enable_external_access = false",
+                    "SET lock_configuration = true"):
+        con.execute(setting)
