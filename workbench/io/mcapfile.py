@@ -103,8 +103,11 @@ def _parse_records(buf: bytes | memoryview, wanted: Mapping[int, object] | None,
     return True
 
 
-def _chunk_payload(raw: bytes) -> tuple[bytes | memoryview, bool, str]:
-    """(decompressed records, complete, compression) of the chunk record ``raw`` (possibly cut short).
+def _chunk_payload(raw: bytes) -> tuple[bytes | memoryview, bool, str, str]:
+    """(decompressed records, complete, compression, problem) of the chunk record ``raw`` (possibly
+    cut short). ``problem`` says why a chunk that is not complete was refused or cut off ('' when
+    it is just damaged or short): a declared size above the decompression limit, or data that
+    inflates past its declared size (then only the declared size is kept, see workbench.io.compression).
 
     The records of an uncompressed chunk are a ``memoryview`` of ``raw``: not copied."""
     _start, _end, size, _crc, name_length = _CHUNK_HEAD.unpack_from(raw, 9)
@@ -114,12 +117,19 @@ def _chunk_payload(raw: bytes) -> tuple[bytes | memoryview, bool, str]:
     (records_length,) = _U64.unpack_from(raw, pos)
     pos += 8
     data = memoryview(raw)[pos : pos + records_length]
+    problem = ""
     if len(data) == records_length:
         try:
-            return decompress(compression, data, size), True, compression
+            return decompress(compression, data, size), True, compression, ""
+        except BagError as err:
+            problem = str(err)
         except (OSError, ValueError, EOFError, RuntimeError, zstandard.ZstdError):
             pass
-    return decompress_partial(compression, data), False, compression
+    return decompress_partial(compression, data, size), False, compression, problem
+
+
+def _damaged(problem: str) -> str:
+    return f"is damaged ({problem})" if problem else "is damaged or cut short"
 
 
 def _summary_is_complete(summary: Summary | None) -> bool:
@@ -287,7 +297,7 @@ class McapStorage(StorageFile):
                 elif opcode == _OP_CHUNK:
                     flush()
                     raw = os.pread(fd, min(end, size) - pos, pos)
-                    records, complete, compression = _chunk_payload(raw)
+                    records, complete, compression, problem = _chunk_payload(raw)
                     compressions.add(compression)
                     found: _Found = []
                     others: list[tuple[int, int, int]] = []
@@ -301,7 +311,7 @@ class McapStorage(StorageFile):
                         self._blocks.append(_Block(pos, len(raw), True, block_first, block_last,
                                                    frozenset(entry[1] for entry in found), compression))
                     if end > size or not complete or not intact:
-                        self.health.damage(f"{name}: chunk at offset {pos} is damaged or cut short; "
+                        self.health.damage(f"{name}: chunk at offset {pos} {_damaged(problem)}; "
                                            f"{len(found)} messages recovered from it")
                     if end > size:
                         break
@@ -345,8 +355,9 @@ class McapStorage(StorageFile):
         """Read and decompress ``block`` (no health records: this may run in the prefetch thread)."""
         try:
             raw = os.pread(self._fd, block.length, block.offset)
+            problem = ""
             if block.chunk:
-                data, complete, _compression = _chunk_payload(raw)
+                data, complete, _compression, problem = _chunk_payload(raw)
             else:
                 data, complete = raw, len(raw) == block.length
         except _READ_ERRORS as err:
@@ -359,11 +370,11 @@ class McapStorage(StorageFile):
             return unreadable
 
         def load() -> Iterator[RawMessage]:
-            return self._messages(block, conns, data, complete)
+            return self._messages(block, conns, data, complete, problem)
         return load
 
     def _messages(self, block: _Block, conns: dict[int, Connection], data: bytes | memoryview,
-                  complete: bool) -> Iterator[RawMessage]:
+                  complete: bool, problem: str = "") -> Iterator[RawMessage]:
         found: _Found = []
         try:
             intact = _parse_records(data, conns, found)
@@ -372,8 +383,8 @@ class McapStorage(StorageFile):
                                f"({type(err).__name__}: {err})")
             return
         if not (complete and intact):
-            self.health.damage(f"{self.shown_path.name}: chunk at offset {block.offset} is damaged or cut "
-                               f"short; {len(found)} messages recovered from it")
+            self.health.damage(f"{self.shown_path.name}: chunk at offset {block.offset} {_damaged(problem)}; "
+                               f"{len(found)} messages recovered from it")
         if any(found[i][0] > found[i + 1][0] for i in range(len(found) - 1)):
             found.sort(key=itemgetter(0))
         view = memoryview(data)

@@ -270,16 +270,21 @@ class Ros1Reader(BagReader):
             return f"index damaged near offset {pos} ({type(err).__name__}: {err})"
         return ""
 
-    def _chunk_records(self, chunk: _Chunk) -> tuple[bytes, bool]:
-        """The decompressed records of ``chunk`` and whether they are complete."""
+    def _chunk_records(self, chunk: _Chunk) -> tuple[bytes, bool, str]:
+        """The decompressed records of ``chunk``, whether they are complete, and why not when the
+        chunk declares more than the decompression limit or inflates past its declared size ('' for
+        plain damage). At most the declared size is kept (see workbench.io.compression)."""
         available = max(0, min(chunk.data_len, self._size - chunk.data_pos))
         data = os.pread(self._fd, available, chunk.data_pos)
+        problem = ""
         if len(data) == chunk.data_len:
             try:
-                return _as_bytes(decompress(chunk.compression, data, chunk.size)), True
+                return _as_bytes(decompress(chunk.compression, data, chunk.size)), True, ""
+            except BagError as err:
+                problem = f"{self.path.name}: chunk at offset {chunk.pos}: {err}"
             except _CODEC_ERRORS:
                 pass
-        return _as_bytes(decompress_partial(chunk.compression, data)), False
+        return _as_bytes(decompress_partial(chunk.compression, data, chunk.size)), False, problem
 
     def _recover(self, reason: str, pos: int | None) -> None:
         """Scan records sequentially from ``pos`` to find connections and chunks."""
@@ -299,7 +304,7 @@ class Ros1Reader(BagReader):
                 try:
                     chunk = _Chunk(pos, data_pos, data_len, _text(fields[b"compression"]),
                                    int(_U32(fields[b"size"], 0)[0]), 0, 0, {})
-                    records, complete = self._chunk_records(chunk)
+                    records, complete, problem = self._chunk_records(chunk)
                 except (*_PARSE_ERRORS, *_CODEC_ERRORS):
                     note = f"; chunk at offset {pos} unreadable"
                     break
@@ -311,7 +316,8 @@ class Ros1Reader(BagReader):
                     total += len(found)
                 if not (complete and intact):
                     self._reported.add(pos)
-                    note = f"; chunk at offset {pos} is cut short or damaged ({len(found)} messages kept)"
+                    note = (f"; {problem} ({len(found)} messages kept)" if problem else
+                            f"; chunk at offset {pos} is cut short or damaged ({len(found)} messages kept)")
             elif op == _OP_CONNECTION:
                 try:
                     conn = _connection(fields, os.pread(self._fd, data_len, data_pos))
@@ -367,13 +373,14 @@ class Ros1Reader(BagReader):
 
     def _load(self, chunk: _Chunk, conns: dict[int, Connection]) -> Iterator[RawMessage]:
         try:
-            records, complete = self._chunk_records(chunk)
+            records, complete, problem = self._chunk_records(chunk)
         except (*_PARSE_ERRORS, *_CODEC_ERRORS) as err:
             self.health.damage(f"chunk at offset {chunk.pos} unreadable ({type(err).__name__}: {err})")
             return
         found, intact = _scan(records, conns, None)
         if not (complete and intact) and chunk.pos not in self._reported:
-            self.health.damage(f"chunk at offset {chunk.pos} is cut short or damaged; "
+            self.health.damage(f"{problem}; {len(found)} of its messages read" if problem else
+                               f"chunk at offset {chunk.pos} is cut short or damaged; "
                                f"{len(found)} of its messages read")
         if any(found[i][0] > found[i + 1][0] for i in range(len(found) - 1)):
             found.sort(key=itemgetter(0))

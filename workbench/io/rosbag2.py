@@ -30,7 +30,7 @@ import yaml
 import zstandard
 
 from workbench.core.errors import BagError
-from workbench.io.compression import ZSTD_MAGIC
+from workbench.io.compression import ZSTD_MAGIC, zstd_decompress
 from workbench.io.db3 import Sqlite3Storage
 from workbench.io.mcapfile import McapStorage
 from workbench.io.metadata import KNOWN_VERSIONS, Rosbag2Metadata, read_metadata
@@ -308,17 +308,17 @@ class Rosbag2Reader(BagReader):
         return self._decompressed(messages) if self._message_zstd else messages
 
     def _decompressed(self, messages: Iterator[RawMessage]) -> Iterator[RawMessage]:
-        decompressor = zstandard.ZstdDecompressor()
         for message in messages:
             try:
-                data = decompressor.decompress(message.data)
+                data = zstd_decompress(message.data)
+            except BagError as err:
+                self.health.damage(f"{self.path.name}: topic {message.connection.topic}: payloads skipped "
+                                   f"({err})")
+                continue
             except zstandard.ZstdError:
-                try:
-                    data = zstandard.ZstdDecompressor().decompressobj().decompress(bytes(message.data))
-                except zstandard.ZstdError:
-                    self.health.damage(f"topic {message.connection.topic}: payloads that are not valid zstd "
-                                       "were skipped")
-                    continue
+                self.health.damage(f"topic {message.connection.topic}: payloads that are not valid zstd "
+                                   "were skipped")
+                continue
             yield RawMessage(message.connection, message.log_time_ns, memoryview(data))
 
     def _release(self) -> None:
