@@ -6,8 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pyarrow as pa
 import pytest
+from storesnap import differences, snapshot
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import ingest
@@ -15,28 +15,11 @@ from workbench.app.perception import PerceptionConfig
 from workbench.app.simulate import simulate
 from workbench.features import PushConfig
 from workbench.sim import SimConfig
-from workbench.store import TABLES, Store
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "workbench", *args], capture_output=True, text=True,
                           check=False, timeout=600)
-
-
-def snapshot(root: Path) -> dict[tuple[str, str, str | None], pa.Table]:
-    """Every table of every unit, by (table, run, config key), without the time of the ingest."""
-    store = Store.open(root, readonly=True)
-    out: dict[tuple[str, str, str | None], pa.Table] = {}
-    keys: list[str | None] = [None, *store.feature_keys()]
-    for key in keys:
-        for run_id in store.run_ids(key):
-            for name in store.manifest(run_id, key)["tables"]:  # type: ignore[union-attr]
-                if name in TABLES:
-                    table = store.table(name, [run_id], scope_key=key)
-                    if "ingested_at_ns" in table.column_names:
-                        table = table.drop_columns(["ingested_at_ns"])
-                    out[(name, run_id, key)] = table
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -77,10 +60,7 @@ def test_check_finds_a_deleted_and_a_truncated_table_and_repair_restores_both(
     assert fixed.returncode == 0, fixed.stdout + fixed.stderr
     assert fixed.stdout.count("repaired") >= 2
     assert run("check", "--store", str(root)).returncode == 0
-    after = snapshot(root)
-    assert after.keys() == before.keys()
-    for unit, table in before.items():
-        assert after[unit].equals(table), unit
+    assert differences(before, snapshot(root)) == []
 
 
 def test_a_damaged_label_database_is_reported_and_not_touched(tmp_path: Path, campaign: Path) -> None:
