@@ -208,3 +208,41 @@ def test_batch_decoding_declines_payloads_that_do_not_fit() -> None:
     assert decode_wrench_batch([b"\x00\x01" + b"\x00" * 30], "cdr") is None
     assert decode_wrench_batch([b"\x00" * 10], "ros1") is None
     assert decode_wrench_batch([b"\x00" * 80], "json") is None
+
+
+def test_split_batch_decodes_the_good_rows_and_sets_only_the_odd_ones_aside(humble: Typestore) -> None:
+    from workbench.decode import decode_wrench_batch, split_wrench_batch
+
+    payloads = [bytes(humble.serialize_cdr(_wrench(humble, 1, i, "ft", (i, 0, 0, 0, 0, float(i))), WRENCH))
+                for i in range(10)]
+    payloads[4] = payloads[4][:30]
+    batch, rejected = split_wrench_batch(payloads, "cdr")
+    assert rejected.tolist() == [4]
+    assert batch.values[:, 0].tolist() == [0, 1, 2, 3, 5, 6, 7, 8, 9]
+    assert batch.header_stamp_ns.tolist() == [1_000_000_000 + i for i in (0, 1, 2, 3, 5, 6, 7, 8, 9)]
+    assert batch.frame_id == ["ft"] * 9
+    assert decode_wrench_batch(payloads, "cdr") is None
+    whole, none = split_wrench_batch(payloads[:4], "cdr")
+    assert none.size == 0
+    assert whole.values.shape == (4, 6)
+
+
+def test_implausible_wrenches_are_non_finite_or_beyond_the_limits_and_raise_no_warning() -> None:
+    import warnings
+
+    from workbench.decode import implausible_wrench
+
+    rows = np.array([
+        [1.0, 2.0, 3.0, 0.1, 0.2, 0.3],
+        [2.9e229, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1e308, 1e308, 1e308, 1e308, 1e308, 1e308],
+        [np.nan, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, -np.inf, 0.0],
+        [7_000.0, 7_000.0, 1.0, 0.0, 0.0, 0.0],    # components fine, |force| 9.9 kN: fine
+        [7_100.0, 7_100.0, 0.0, 0.0, 0.0, 0.0],    # |force| 10.04 kN
+        [0.0, 0.0, 0.0, 0.0, 0.0, -1_000.5],
+    ])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bad = implausible_wrench(rows, 10_000.0, 1_000.0)
+    assert bad.tolist() == [False, True, True, True, True, False, True, True]

@@ -30,6 +30,9 @@ _INGEST_CONSTRAINTS: dict[str, Interval | OneOf] = {
     "view_max_points": Interval(int, 1, None),
     "time_source": OneOf(("auto", "header", "log")),
     "batch_rows": Interval(int, 1, None),
+    "max_force_n": Interval(float, 0, None, closed="neither"),
+    "max_torque_nm": Interval(float, 0, None, closed="neither"),
+    "max_position_m": Interval(float, 0, None, closed="neither"),
 }
 
 
@@ -48,6 +51,12 @@ class IngestConfig:
     quarter of it; viewing-copy points: at most 100 times it, about 24 MB, and about a row group at a
     time once the run id is known). The first write opens the run
     and waits for the input's content hash, which is computed in a background thread meanwhile.
+
+    Messages that cannot be decoded, and samples no sensor could have produced, are skipped and
+    counted in the run's health (the run is then ``damaged``): a wrench with a non-finite component
+    or a force (torque) vector longer than ``max_force_n`` (``max_torque_nm``), a tf transform or pose
+    that is not finite, has a zero quaternion or lies farther than ``max_position_m`` from its parent
+    frame's origin.
     """
 
     topics: tuple[str, ...] = ()
@@ -56,6 +65,9 @@ class IngestConfig:
     view_voxel_m: float = 0.0
     view_max_points: int = 2048
     batch_rows: int = 20_000
+    max_force_n: float = 10_000.0
+    max_torque_nm: float = 1_000.0
+    max_position_m: float = 1e7
 
     def __post_init__(self) -> None:
         validate_dataclass(self, _INGEST_CONSTRAINTS)

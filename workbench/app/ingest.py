@@ -7,7 +7,13 @@ commits atomically; damaged inputs are read as far as possible and flagged.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import math
+import os
+import signal
+import sys
+import threading
 import time
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -18,13 +24,14 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from workbench import __version__
 from workbench.app.config import IngestConfig
 from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
 from workbench.app.provenance import input_files, package_versions
 from workbench.app.push import compute_push_events
-from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_to_dict
+from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_hash, config_to_dict
 from workbench.decode import (
     WRENCH_STAMPED,
     MessageTypes,
@@ -33,8 +40,9 @@ from workbench.decode import (
     decode_pose,
     decode_tf,
     decode_wrench,
-    decode_wrench_batch,
+    implausible_wrench,
     resolve_stamp,
+    split_wrench_batch,
     xyz_bounds,
 )
 from workbench.features import PushConfig, voxel_downsample
@@ -156,6 +164,38 @@ class _LazyRun:
         return self._features
 
 
+class _Faults:
+    """Messages skipped while decoding, per topic and reason: counted, with their first log times.
+
+    Each (topic, reason) becomes one health line at the end of the input, and makes the run
+    damaged: what was stored is less than what the bag holds.
+    """
+
+    SHOWN = 3
+    """Log times named per health line."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[tuple[str, str]] = Counter()
+        self.stamps: dict[tuple[str, str], list[int]] = {}
+        self.examples: dict[tuple[str, str], str] = {}
+
+    def skip(self, topic: str, reason: str, log_ns: int, example: str) -> None:
+        key = (topic, reason)
+        self.counts[key] += 1
+        shown = self.stamps.setdefault(key, [])
+        if len(shown) < self.SHOWN:
+            shown.append(log_ns)
+        self.examples.setdefault(key, example)
+
+    def report(self, health: Health, n_read: dict[str, int]) -> None:
+        for (topic, reason), count in self.counts.items():
+            shown = sorted(self.stamps[(topic, reason)])
+            times = ", ".join(str(t) for t in shown) + (", ..." if count > len(shown) else "")
+            of = f" of {n_read[topic]}" if topic in n_read else ""
+            health.damage(f"topic {topic}: {count}{of} message(s) skipped, {reason} "
+                          f"(log time {times} ns): {_one_line(self.examples[(topic, reason)])}")
+
+
 class _RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
@@ -175,6 +215,7 @@ class _RunSink:
         self.pose_rows: dict[str, list[Any]] = defaultdict(list)
         self.n_frames = 0
         self.n_wrench = 0
+        self.faults = _Faults()
 
     def stamp(self, topic: str, header_ns: int, log_ns: int) -> tuple[int, str]:
         choice = self.config.time_sources.get(topic, self.config.time_source)
@@ -232,13 +273,21 @@ class _RunSink:
     def add_wrench(self, msg: RawMessage, topic: str, header_ns: int, frame_id: str,
                    force: tuple[float, float, float], torque: tuple[float, float, float],
                    count: bool = True) -> str:
+        """Buffer one decoded sample; an implausible one is skipped and counted (returns '')."""
+        values = (*force, *torque)
+        fault = self.wrench_fault(values)
+        if fault:
+            self.faults.skip(topic, _IMPLAUSIBLE, msg.log_time_ns, fault)
+            if not count:
+                self.n_wrench -= 1
+            return ""
         stamp_ns, source = self.stamp(topic, header_ns, msg.log_time_ns)
         rows = self.wrench_rows
         rows["stamp_ns"].append(stamp_ns)
         rows["log_time_ns"].append(msg.log_time_ns)
         rows["topic"].append(topic)
         rows["frame_id"].append(frame_id)
-        for name, value in zip(("fx", "fy", "fz", "tx", "ty", "tz"), (*force, *torque), strict=True):
+        for name, value in zip(("fx", "fy", "fz", "tx", "ty", "tz"), values, strict=True):
             rows[name].append(value)
         if count:
             self.n_wrench += 1
@@ -256,33 +305,70 @@ class _RunSink:
             self.flush_wrench()
         return ""
 
+    def wrench_fault(self, values: Sequence[float]) -> str:
+        """Why a wrench sample (fx, fy, fz, tx, ty, tz) is implausible ('' when it is not)."""
+        cfg = self.config
+        row = np.array([values], dtype=np.float64)
+        if not implausible_wrench(row, cfg.max_force_n, cfg.max_torque_nm)[0]:
+            return ""
+        return _describe_wrench(row[0], cfg.max_force_n, cfg.max_torque_nm)
+
     def _decode_raw_wrenches(self, types: MessageTypes) -> None:
         groups: dict[int, list[tuple[Connection, int, bytes]]] = defaultdict(list)
         for item in self.wrench_raw:
             groups[item[0].id].append(item)
         self.wrench_raw.clear()
+        cfg = self.config
         for items in groups.values():
             con = items[0][0]
-            batch = decode_wrench_batch([p for _, _, p in items], con.encoding)
-            if batch is None:  # unusual bytes: one by one, with the generic fallback
-                for c, log_ns, payload in items:
-                    w = decode_wrench(RawMessage(c, log_ns, payload), types)
-                    source = self.add_wrench(RawMessage(c, log_ns, payload), c.topic, w.header_stamp_ns,
-                                             w.frame_id, w.force_n, w.torque_nm, count=False)
-                    self.topic_sources[c.topic].add(source)
+            batch, rejected = split_wrench_batch([p for _, _, p in items], con.encoding)
+            if rejected.size:  # unusual bytes: those one by one, with the generic fallback
+                self._decode_one_by_one(types, [items[i] for i in rejected])
+                keep = np.ones(len(items), np.bool_)
+                keep[rejected] = False
+                items = [items[i] for i in np.flatnonzero(keep)]
+            if not items:
                 continue
             logs = np.fromiter((t for _, t, _ in items), np.int64, len(items))
             header_ns = batch.header_stamp_ns
-            choice = self.config.time_sources.get(con.topic, self.config.time_source)
-            use_log = np.zeros(len(items), bool) if choice == "header" else (
-                np.ones(len(items), bool) if choice == "log" else header_ns <= 0)
+            v = batch.values
+            frame_id: str | list[str] = batch.frame_id
+            bad = implausible_wrench(v, cfg.max_force_n, cfg.max_torque_nm)
+            if bad.any():
+                for i in np.flatnonzero(bad):
+                    self.faults.skip(con.topic, _IMPLAUSIBLE, int(logs[i]),
+                                     _describe_wrench(v[i], cfg.max_force_n, cfg.max_torque_nm))
+                self.n_wrench -= int(bad.sum())
+                keep = ~bad
+                if not keep.any():
+                    continue
+                logs, header_ns, v = logs[keep], header_ns[keep], v[keep]
+                frame_id = [f for f, k in zip(batch.frame_id, keep, strict=True) if k]
+            choice = cfg.time_sources.get(con.topic, cfg.time_source)
+            n = len(logs)
+            use_log = np.zeros(n, bool) if choice == "header" else (
+                np.ones(n, bool) if choice == "log" else header_ns <= 0)
             self.topic_sources[con.topic].update(
                 {"log"} if use_log.all() else ({"header"} if not use_log.any() else {"header", "log"}))
-            v = batch.values
             self.run.writer().append("wrench", {
                 "stamp_ns": np.where(use_log, logs, header_ns), "log_time_ns": logs, "topic": con.topic,
-                "frame_id": batch.frame_id, "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2], "tx": v[:, 3],
+                "frame_id": frame_id, "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2], "tx": v[:, 3],
                 "ty": v[:, 4], "tz": v[:, 5]})
+
+    def _decode_one_by_one(self, types: MessageTypes, items: list[tuple[Connection, int, bytes]]) -> None:
+        """Decode buffered payloads the bulk reader declined; undecodable ones are skipped."""
+        for c, log_ns, payload in items:
+            raw = RawMessage(c, log_ns, payload)
+            try:
+                w = decode_wrench(raw, types)
+            except DecodeError as err:
+                self.faults.skip(c.topic, _UNDECODABLE, log_ns, _reason(str(err), c.topic, log_ns))
+                self.n_wrench -= 1
+                continue
+            source = self.add_wrench(raw, c.topic, w.header_stamp_ns, w.frame_id, w.force_n,
+                                     w.torque_nm, count=False)
+            if source:
+                self.topic_sources[c.topic].add(source)
 
     def _flush(self, table: str, rows: dict[str, list[Any]]) -> None:
         if not rows or not next(iter(rows.values())):
@@ -341,10 +427,7 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
         key = InputKey.of(path)
         cached = None if force else store.lookup_input(key)
         if cached is not None and store.has_run(cached):
-            note = "already ingested (use --force to redo)"
-            if perception is not None and not store.has_run(cached, scope_key=perception.key):
-                [feat] = compute_features(store_root, perception, [cached])
-                note += f"; features {feat.status}" + (f": {feat.message}" if feat.message else "")
+            note = "already ingested (use --force to redo)" + _complete(store, cached, perception, push)
             return IngestResult(path, "exists", cached, note, seconds=time.perf_counter() - t0)
         with open_bag(path) as reader, ExitStack() as stack:
             features = None
@@ -359,16 +442,37 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
             result = _ingest_reader(reader, path, store, run_id, files.size_bytes, config, force,
                                     features, box if features is not None else [], progress, t0)
             store.remember_input(key, run_id.result())
+        if result.status == "exists" and result.run_id is not None:
+            result = dataclasses.replace(
+                result, message=result.message + _complete(store, result.run_id, perception, push))
         if push is not None and result.status in ("ingested", "damaged") and result.n_wrench:
             [pushes] = compute_push_events(store_root, push, [run_id.result()], force=True)
             result = dataclasses.replace(result, n_pushes=pushes.n_events,
                                          warnings=result.warnings + pushes.warnings)
         return result
-    except BagError as err:
-        return IngestResult(path, "failed", None, str(err), seconds=time.perf_counter() - t0)
+    except (BagError, DecodeError) as err:
+        return IngestResult(path, "failed", None, _one_line(str(err)), seconds=time.perf_counter() - t0)
     except OSError as err:
-        return IngestResult(path, "failed", None, f"{path}: {err.strerror or err}",
+        return IngestResult(path, "failed", None, _one_line(f"{path}: {err.strerror or err}"),
                             seconds=time.perf_counter() - t0)
+
+
+def _complete(store: Store, run_id: str, perception: PerceptionConfig | None, push: PushConfig | None
+              ) -> str:
+    """Compute what a stored run lacks of the stages asked for (its features under ``perception``,
+    its push events under ``push``): a kill between the run's commit and theirs left them out, and
+    this is how the next ingest completes the run. Returns a note on what was done ('' if nothing)."""
+    note = ""
+    if perception is not None and not store.has_run(run_id, scope_key=perception.key):
+        [feat] = compute_features(store.root, perception, [run_id])
+        note += f"; features {feat.status}" + (f": {feat.message}" if feat.message else "")
+    if push is not None and not store.has_run(run_id, scope_key=config_hash(push)):
+        tables = store.manifest(run_id).get("tables")
+        wrench = tables.get("wrench") if isinstance(tables, dict) else None
+        if isinstance(wrench, dict) and wrench.get("rows"):  # as a first ingest: push events need force data
+            [pushes] = compute_push_events(store.root, push, [run_id])
+            note += f"; push events {pushes.status} ({pushes.n_events})"
+    return note
 
 
 def _ingest_reader(reader: Any, path: Path, store: Store, run_id_future: Future[str], size_bytes: int,
@@ -409,7 +513,6 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
                config: IngestConfig, features: FeatureSink | None,
                progress: Callable[[int], None] | None, t0: float) -> IngestResult:
     connections: tuple[Connection, ...] = reader.connections
-    decode_failures: Counter[str] = Counter()
     sink = _RunSink(run, config, features, types)
     n_read = 0
     first_ns = _NO_TIME
@@ -433,8 +536,8 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
             continue
         try:
             source = handler(msg)
-        except DecodeError as err:
-            decode_failures[f"{con.topic}: {err}"] += 1
+        except DecodeError as err:  # one bad message costs itself only: counted, named, skipped
+            sink.faults.skip(con.topic, _UNDECODABLE, log_ns, _reason(str(err), con.topic, log_ns))
             continue
         if source:
             st.sources.add(source)
@@ -443,8 +546,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
     sink.flush_all()
     for topic, sources in sink.topic_sources.items():
         stats[topic].sources.update(sources)
-    for text, count in decode_failures.items():
-        health.warn(f"{count} message(s) not decoded on {text}")
+    sink.faults.report(health, {topic: st.n_read for topic, st in stats.items()})
 
     n_announced = _announced_total(reader, stats)
     if n_announced is not None and n_read < n_announced and not health.damaged:
@@ -457,6 +559,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         start_ns = seen[0]
     if seen[1] is not None and (end_ns is None or seen[1] > end_ns):
         end_ns = seen[1]
+    warnings = [_one_line(w) for w in health.warnings]
     status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
     selected_topics = {c.topic for c in connections if c.id in kinds}
     topic_names = sorted(stats)
@@ -491,7 +594,7 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
         "n_frames": [sink.n_frames],
         "n_wrench": [sink.n_wrench],
         "health": [status_health],
-        "warnings": [list(health.warnings)],
+        "warnings": [warnings],
         "ingested_at_ns": [time.time_ns()],
         "workbench_version": [__version__],
         "config_json": [config_json],
@@ -503,8 +606,8 @@ def _read_into(reader: Any, run: _LazyRun, path: Path, stats: dict[str, _TopicSt
     if features is not None:
         features.finish({"source_path": str(path.resolve())})
     status: Status = "damaged" if health.damaged else "ingested"
-    return IngestResult(path, status, run_id, "; ".join(health.warnings), sink.n_frames, sink.n_wrench,
-                        n_read, n_announced, tuple(health.warnings), time.perf_counter() - t0,
+    return IngestResult(path, status, run_id, "; ".join(warnings), sink.n_frames, sink.n_wrench,
+                        n_read, n_announced, tuple(warnings), time.perf_counter() - t0,
                         features.n_obstacles if features is not None else None,
                         features.seconds if features is not None else 0.0)
 
@@ -545,6 +648,12 @@ def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessag
     if kind in ("tf", "tf_static"):
         rows = sink.tf_rows
         transforms = decode_tf(msg, types, static=kind == "tf_static")
+        for t in transforms:
+            fault = _pose_fault(t.translation_m, t.rotation_xyzw, sink.config.max_position_m)
+            if fault:  # one corrupt transform makes the whole message suspect
+                sink.faults.skip(topic, _IMPLAUSIBLE, msg.log_time_ns,
+                                 f"transform {t.parent_frame} -> {t.child_frame}: {fault}")
+                return ""
         if sink.features is not None:
             sink.features.add_transforms(transforms)
         for t in transforms:
@@ -558,6 +667,10 @@ def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessag
                 rows[name].append(v)
         return ""
     p = decode_pose(msg, types)
+    fault = _pose_fault(p.position_m, p.orientation_xyzw, sink.config.max_position_m)
+    if fault:
+        sink.faults.skip(topic, _IMPLAUSIBLE, msg.log_time_ns, f"pose in {p.frame_id}: {fault}")
+        return ""
     stamp_ns, source = sink.stamp(topic, p.header_stamp_ns, msg.log_time_ns)
     rows = sink.pose_rows
     rows["topic"].append(topic)
@@ -568,6 +681,71 @@ def _decode_into(sink: _RunSink, types: MessageTypes, kind: Kind, msg: RawMessag
     for name, v in zip(("qx", "qy", "qz", "qw"), p.orientation_xyzw, strict=True):
         rows[name].append(v)
     return source
+
+
+_UNDECODABLE = "cannot be decoded"
+_IMPLAUSIBLE = "physically implausible values"
+"""Reasons a message is skipped (one health line per topic and reason)."""
+
+
+def _describe_wrench(row: npt.NDArray[np.float64], max_force_n: float, max_torque_nm: float) -> str:
+    """Why the implausible sample ``row`` (fx, fy, fz, tx, ty, tz) is one, with its values."""
+    names = ("fx", "fy", "fz", "tx", "ty", "tz")
+    odd = [f"{n} = {v:.3g}" for n, v in zip(names, row.tolist(), strict=True) if not math.isfinite(v)]
+    if odd:
+        return ", ".join(odd) + " (not finite)"
+    force, torque = row[:3].tolist(), row[3:].tolist()
+    if any(abs(f) > max_force_n for f in force) or math.hypot(*force) > max_force_n:
+        return (f"|force| = {_magnitude(force):.3g} N above the {max_force_n:g} N limit "
+                f"(fx, fy, fz = {', '.join(f'{f:.3g}' for f in force)})")
+    return (f"|torque| = {_magnitude(torque):.3g} N m above the {max_torque_nm:g} N m limit "
+            f"(tx, ty, tz = {', '.join(f'{t:.3g}' for t in torque)})")
+
+
+def _magnitude(vec: Sequence[float]) -> float:
+    """The length of a finite vector, without overflow for huge components."""
+    big = max(abs(c) for c in vec)
+    return big * math.hypot(*(c / big for c in vec)) if big > 0 else 0.0
+
+
+def _pose_fault(position: Sequence[float], quaternion: Sequence[float], max_position_m: float) -> str:
+    """Why a translation (m) and quaternion (x, y, z, w) are implausible ('' when they are not)."""
+    if not all(math.isfinite(c) for c in (*position, *quaternion)):
+        return (f"not finite (translation {', '.join(f'{c:.3g}' for c in position)}; "
+                f"quaternion {', '.join(f'{c:.3g}' for c in quaternion)})")
+    if max(abs(c) for c in quaternion) < 1e-6:
+        return "zero quaternion"
+    distance = _magnitude(position)
+    if distance > max_position_m:
+        return f"{distance:.3g} m from the origin, beyond the {max_position_m:g} m limit"
+    return ""
+
+
+def _reason(text: str, topic: str, log_ns: int) -> str:
+    """A decode error's text without the topic and time the health line names anyway."""
+    text = text.replace(f" at {log_ns} ns", "")
+    prefix = f"topic {topic!r}"
+    if text.startswith(prefix):
+        text = text[len(prefix):].lstrip(" :")
+        if text.startswith("(") and (close := text.find("): ")) > 0:
+            text = text[close + 3:]
+    return text
+
+
+def _one_line(text: str) -> str:
+    """``text`` as one line: its first non-empty line, marked when more followed.
+
+    Library errors sometimes carry whole message definitions; a status line needs the reason only.
+    """
+    lines = [line.strip() for line in str(text).splitlines() if line.strip()]
+    if not lines:
+        return ""
+    first = lines[0] if len(lines[0]) <= _MAX_LINE else lines[0][: _MAX_LINE - 3] + "..."
+    return first + (" [...]" if len(lines) > 1 else "")
+
+
+_MAX_LINE = 300
+"""Longest message kept on a status line, in characters."""
 
 
 def _announced_total(reader: Any, stats: dict[str, _TopicStats]) -> int | None:
@@ -631,7 +809,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
             if on_result is not None:
                 on_result(res)
         return results
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_worker_init,
+                             initargs=(os.getpid(),)) as pool:
         futures = [pool.submit(ingest_one, bag, store_root, config, force=force, perception=perception,
                                push=push) for bag in bags]
         for fut in futures:
@@ -640,3 +819,54 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
             if on_result is not None:
                 on_result(res)
     return results
+
+
+# -- worker processes ---------------------------------------------------------------------------
+
+_PR_SET_PDEATHSIG = 1
+_WATCH_S = 0.5
+"""How often a worker checks that the ingest that started it is still alive."""
+
+
+def _worker_init(main_pid: int) -> None:
+    """Make a pool worker die with the ingest process that started it, whatever the start method.
+
+    A SIGKILLed parent runs no cleanup, and pool workers would live on, reparented to init: on
+    Linux the kernel sends SIGKILL to the worker when its parent dies (``PR_SET_PDEATHSIG``); a
+    watchdog thread covers the rest (other systems, and the forkserver method, whose workers are
+    children of the fork server rather than of the ingest). A worker whose parent is already gone
+    when it starts exits at once. Killing a worker mid-run is safe: runs are committed atomically.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog alone
+            pass
+    if not _alive(main_pid, parent):  # the parent died before the death signal was armed
+        os._exit(1)
+    watchdog = threading.Thread(target=_watch, args=(main_pid, parent), name="ingest-watchdog",
+                                daemon=True)
+    watchdog.start()
+
+
+def _watch(main_pid: int, parent: int) -> None:
+    while _alive(main_pid, parent):
+        time.sleep(_WATCH_S)
+    os._exit(1)
+
+
+def _alive(main_pid: int, parent: int) -> bool:
+    """Whether this worker's parent and the ingest process (``main_pid``) are both still there."""
+    if os.getppid() != parent:
+        return False
+    if main_pid == parent:
+        return True
+    try:
+        os.kill(main_pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - the pid exists (reused by another user)
+        return True
+    return True

@@ -30,6 +30,8 @@ from workbench.decode.wrench import (
     WrenchBatch,
     decode_wrench,
     decode_wrench_batch,
+    implausible_wrench,
+    split_wrench_batch,
     wrench_from_ros,
 )
 
@@ -56,6 +58,7 @@ __all__ = [
     "decode_wrench",
     "decode_wrench_batch",
     "decoder_for",
+    "implausible_wrench",
     "invert_transform",
     "normalize_msgtype",
     "pointcloud_from_buffer",
@@ -64,6 +67,7 @@ __all__ = [
     "quaternion_to_matrix",
     "resolve_stamp",
     "slerp",
+    "split_wrench_batch",
     "stamp_to_ns",
     "transform_to_matrix",
     "wrench_from_ros",

@@ -16,7 +16,15 @@ from workbench.decode.stamp import stamp_to_ns
 from workbench.decode.wire import parse_stamped_doubles
 from workbench.io.types import RawMessage
 
-__all__ = ["WRENCH_STAMPED", "WrenchBatch", "decode_wrench", "decode_wrench_batch", "wrench_from_ros"]
+__all__ = [
+    "WRENCH_STAMPED",
+    "WrenchBatch",
+    "decode_wrench",
+    "decode_wrench_batch",
+    "implausible_wrench",
+    "split_wrench_batch",
+    "wrench_from_ros",
+]
 
 WRENCH_STAMPED: Final = "geometry_msgs/msg/WrenchStamped"
 
@@ -63,23 +71,38 @@ def decode_wrench_batch(payloads: Sequence[bytes], encoding: str) -> WrenchBatch
     """Decode many standard-layout WrenchStamped payloads at once (about 30 times faster than one
     by one). Returns ``None`` unless every payload has the fixed layout in ``encoding`` ("cdr" or
     "ros1"); the caller then decodes one by one with :func:`decode_wrench`. Row order is kept."""
+    batch, rejected = split_wrench_batch(payloads, encoding)
+    return None if rejected.size else batch
+
+
+def split_wrench_batch(payloads: Sequence[bytes], encoding: str
+                       ) -> tuple[WrenchBatch, npt.NDArray[np.intp]]:
+    """Decode the standard-layout WrenchStamped payloads of many at once; set the others aside.
+
+    Returns the batch of the payloads that have the fixed layout in ``encoding`` ("cdr" or "ros1"),
+    in their order, and the indices (into ``payloads``, ascending) of those that do not: decode those
+    one by one with :func:`decode_wrench`, which deserialises them or raises DecodeError. One odd
+    payload (a truncated message, another frame id) costs only its own group, not the whole batch.
+    """
     n = len(payloads)
+    none = np.zeros(0, np.intp)
     if n == 0:
-        return WrenchBatch(np.zeros(0, np.int64), [], np.zeros((0, 6)))
+        return WrenchBatch(np.zeros(0, np.int64), [], np.zeros((0, 6))), none
     if len(set(map(len, payloads))) == 1:
         # The usual stream: one length and one frame id, parsed as one block of rows.
         block = np.frombuffer(b"".join(payloads), np.uint8).reshape(n, len(payloads[0]))
         whole = _parse_rows(block, encoding)
         if whole is not None:
-            return WrenchBatch(whole[0], [whole[1]] * n, whole[2])
+            return WrenchBatch(whole[0], [whole[1]] * n, whole[2]), none
     stamps = np.empty(n, np.int64)
     values = np.empty((n, 6), np.float64)
     frames: list[str] = [""] * n
+    ok = np.zeros(n, np.bool_)
     # Rows of one group share length and frame id, hence one layout.
     groups: dict[tuple[int, bytes], list[int]] = {}
     for i, p in enumerate(payloads):
         if len(p) < 16:
-            return None
+            continue
         little = encoding == "ros1" or p[1] == 1
         slen = int.from_bytes(p[12:16], "little" if little else "big")
         groups.setdefault((len(p), p[12:16 + min(slen, 256)]), []).append(i)
@@ -87,13 +110,45 @@ def decode_wrench_batch(payloads: Sequence[bytes], encoding: str) -> WrenchBatch
         rows = np.frombuffer(b"".join(payloads[i] for i in idx), np.uint8).reshape(len(idx), length)
         parsed = _parse_rows(rows, encoding)
         if parsed is None:
-            return None
+            continue
         stamp, frame, vals = parsed
         stamps[idx] = stamp
         values[idx] = vals
+        ok[idx] = True
         for i in idx:
             frames[i] = frame
-    return WrenchBatch(stamps, frames, values)
+    if ok.all():
+        return WrenchBatch(stamps, frames, values), none
+    kept = np.flatnonzero(ok)
+    return (WrenchBatch(stamps[kept], [frames[i] for i in kept], values[kept]),
+            np.flatnonzero(~ok))
+
+
+_SQRT3: Final = 3.0 ** 0.5
+
+
+def implausible_wrench(values: npt.NDArray[np.float64], max_force_n: float, max_torque_nm: float
+                       ) -> npt.NDArray[np.bool_]:
+    """Rows of ``values`` (n, 6: force N, torque N m) that no sensor measured: a non-finite
+    component, or a force or torque vector longer than its limit. Never warns (2.9e229 included)."""
+    mags = np.abs(values)
+    force, torque = mags[:, :3], mags[:, 3:]
+    # The usual block: every component small enough that no vector can be too long (a NaN makes
+    # max() NaN and fails this test).
+    if force.max(initial=0.0) * _SQRT3 <= max_force_n and torque.max(initial=0.0) * _SQRT3 <= max_torque_nm:
+        return np.zeros(values.shape[0], np.bool_)
+    # A component beyond the limit decides without squaring (no overflow), and NaN compares False,
+    # so the finite test comes first and the norms only see values below the limits.
+    bad: npt.NDArray[np.bool_] = np.logical_not(np.isfinite(values).all(axis=1))
+    bad |= (force > max_force_n).any(axis=1)
+    bad |= (torque > max_torque_nm).any(axis=1)
+    if bad.any():
+        force = np.where(bad[:, None], 0.0, force)
+        torque = np.where(bad[:, None], 0.0, torque)
+    with np.errstate(over="ignore"):  # only reachable with limits near the float64 range
+        bad |= np.einsum("ij,ij->i", force, force) > max_force_n * max_force_n
+        bad |= np.einsum("ij,ij->i", torque, torque) > max_torque_nm * max_torque_nm
+    return bad
 
 
 def _parse_rows(rows: npt.NDArray[np.uint8], encoding: str
