@@ -62,13 +62,30 @@ BOMBS: dict[str, tuple[Callable[[Path], Path], str, int]] = {
 }
 
 
+_PEAK = ("import atexit, os\n"
+         "def _peak():\n"
+         "    for line in open('/proc/self/status'):\n"
+         "        if line.startswith('VmHWM:'):\n"
+         "            open(os.environ['WORKBENCH_PEAK_FILE'], 'w').write(line.split()[1])\n"
+         "atexit.register(_peak)\n")
+
+
 def _run(argv: list[str], out: Path) -> tuple[int, str, float]:
-    """(exit status, stdout + stderr, peak RSS in MB) of ``argv``, measured for that child alone."""
+    """(exit status, stdout + stderr, peak RSS in MB) of ``argv``, a workbench command line.
+
+    The peak is the command's own memory high-water mark (VmHWM, read as it exits): the rusage of a
+    child counts the memory of the process it was forked from (here pytest) as well."""
+    peak_file = out.with_suffix(".peak")
+    if argv[0] == str(WORKBENCH):
+        argv = [sys.executable, "-c", "from workbench.cli import main; main()", *argv[1:]]
+    script = argv[2]
+    argv = [argv[0], "-c", _PEAK + script, *argv[3:]]
     with out.open("wb") as sink:
-        pid = os.posix_spawn(argv[0], argv, dict(os.environ), file_actions=[
-            (os.POSIX_SPAWN_DUP2, sink.fileno(), 1), (os.POSIX_SPAWN_DUP2, sink.fileno(), 2)])
-        _pid, status, usage = os.wait4(pid, 0)
-    return os.waitstatus_to_exitcode(status), out.read_text(), usage.ru_maxrss / 1024
+        pid = os.posix_spawn(argv[0], argv, {**os.environ, "WORKBENCH_PEAK_FILE": str(peak_file)},
+                             file_actions=[(os.POSIX_SPAWN_DUP2, sink.fileno(), 1),
+                                           (os.POSIX_SPAWN_DUP2, sink.fileno(), 2)])
+        _pid, status, _usage = os.wait4(pid, 0)
+    return os.waitstatus_to_exitcode(status), out.read_text(), int(peak_file.read_text()) / 1024
 
 
 @pytest.mark.parametrize("name", BOMBS)

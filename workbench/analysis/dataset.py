@@ -7,6 +7,8 @@ the largest peak inside it). Terrain, rock and validity come from the labels (se
 the detector's guess (``moved`` when any push looked moved, ``not_moved`` when one was held at the
 limit, else ``unknown``), and ``outcome_source`` says which. Runs labelled invalid are left out, as
 are runs without a target obstacle or without a push; :attr:`Dataset.dropped` says which and why.
+Runs an earlier stage failed on (their push detection raised) are handed in as ``failed`` and left
+out too, with their reasons in :attr:`Dataset.skipped`.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import math
 import os
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Final, Literal
 
@@ -54,7 +56,8 @@ DATASET_COLUMNS: Final[tuple[str, ...]] = (*_KEYS, *FEATURE_COLUMNS, "vpp_class"
 class Dataset:
     """The table (:data:`DATASET_COLUMNS`), the configs it was built with, the runs it holds and the
     runs left out (reason -> run ids: ``invalid``, ``no_target_obstacle``, ``push_not_computed``,
-    ``no_push``)."""
+    ``no_push``, ``failed``). ``skipped``: run id -> why, for the ``failed`` runs (a stage raised on
+    them)."""
 
     table: pa.Table
     features_hash: str
@@ -62,6 +65,7 @@ class Dataset:
     run_ids: tuple[str, ...]
     dropped: Mapping[str, tuple[str, ...]]
     labels_view: bool
+    skipped: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def n_rows(self) -> int:
@@ -116,8 +120,11 @@ def resolve_features_hash(con: duckdb.DuckDBPyConnection, wanted: str | None) ->
 
 
 def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: pa.Table | None = None,
-                  run_ids: Sequence[str] | None = None) -> Dataset:
+                  run_ids: Sequence[str] | None = None, failed: Mapping[str, str] | None = None) -> Dataset:
     """Build the training table from the store (optionally only ``run_ids``).
+
+    ``failed``: run id -> reason of runs an earlier stage failed on; they are left out (``failed``
+    in :attr:`Dataset.dropped`, the reasons in :attr:`Dataset.skipped`).
 
     ``labels``: label rows to use instead of the store's ``labels`` view (same columns); by
     default the view is used when the store has one, and labels are inferred otherwise (see
@@ -139,6 +146,8 @@ def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: 
             runs = [r for r in runs if r[0] in wanted]
         if not runs:
             raise AnalysisError(f"the store at {store.root} has no runs; ingest bags first")
+        skipped = {str(r[0]): str((failed or {})[r[0]]) for r in runs if r[0] in (failed or {})}
+        runs = [r for r in runs if r[0] not in skipped]
         features_hash = resolve_features_hash(con, cfg.features_hash)
         view = read_labels_view(con) if labels is None else labels
         resolved = resolve_labels([(str(r[0]), str(r[1])) for r in runs], view)
@@ -156,7 +165,7 @@ def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: 
         con.close()
     computed = set(store.run_ids(push_hash))
     dropped: dict[str, list[str]] = {"invalid": [], "no_target_obstacle": [], "push_not_computed": [],
-                                     "no_push": []}
+                                     "no_push": [], "failed": sorted(skipped)}
     for run_id, valid, n_target, n_events in stats:
         if not valid:
             dropped["invalid"].append(run_id)
@@ -173,7 +182,7 @@ def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: 
                             f"a push ({why}); compute push events with 'workbench push-events' and check the "
                             "labels")
     return Dataset(table, features_hash, push_hash, kept, {k: tuple(v) for k, v in dropped.items()},
-                   view is not None)
+                   view is not None, skipped)
 
 
 def _events_sql(push_hash: str) -> str:

@@ -52,7 +52,9 @@ class PushabilityModel:
     input columns in order; ``target``: the label column; ``features_hash`` / ``push_hash``: the
     feature and push configs of the training data; ``config``: the effective dataset and fit configs
     (``config_hash`` their hash); ``run_ids``: the runs trained on; ``metrics``: the evaluation
-    (:meth:`Evaluation.as_dict`); ``model_id``: the content hash of the file (set by save and load).
+    (:meth:`Evaluation.as_dict`); ``skipped_runs``: run id -> why, for runs of the store left out
+    because a stage failed on them (``metrics["dropped_runs"]`` lists every run left out, by
+    reason); ``model_id``: the content hash of the file (set by save and load).
     """
 
     pipeline: Any
@@ -68,6 +70,7 @@ class PushabilityModel:
     run_ids: tuple[str, ...]
     versions: Mapping[str, str]
     metrics: Mapping[str, Any]
+    skipped_runs: Mapping[str, str] = field(default_factory=dict)
     feature_version: str = FEATURE_VERSION
     created_ns: int = field(default_factory=time.time_ns)
     model_id: str = ""
@@ -91,7 +94,8 @@ class PushabilityModel:
             "delta_n": self.delta_n, "p_min": self.p_min, "features_hash": self.features_hash,
             "push_hash": self.push_hash, "feature_version": self.feature_version, "config": dict(self.config),
             "config_hash": self.config_hash, "run_ids": list(self.run_ids), "versions": dict(self.versions),
-            "metrics": dict(self.metrics), "created_ns": self.created_ns, "scaler": scaler_doc,
+            "metrics": dict(self.metrics), "skipped_runs": dict(self.skipped_runs),
+            "created_ns": self.created_ns, "scaler": scaler_doc,
         }
 
 
@@ -180,6 +184,7 @@ def load_model(path: Path) -> PushabilityModel:
             features_hash=str(meta["features_hash"]), push_hash=str(meta["push_hash"]),
             config=dict(meta["config"]), config_hash=str(meta["config_hash"]),
             run_ids=tuple(meta["run_ids"]), versions=dict(meta["versions"]), metrics=dict(meta["metrics"]),
+            skipped_runs={str(k): str(v) for k, v in dict(meta.get("skipped_runs") or {}).items()},
             feature_version=str(found), created_ns=int(meta["created_ns"]),
             model_id=hashlib.sha256(data).hexdigest()[:16],
         )

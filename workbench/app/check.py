@@ -131,6 +131,8 @@ def _repair_derived(root: Path, run_id: str, key: str, prov: dict[str, object]) 
             return Repair(unit, False, "its recorded push config does not hash to its key; run "
                                        "'workbench push-events --force' with the config you used")
         [pres] = compute_push_events(root, push, [run_id], force=True)
+        if pres.status == "failed":
+            return Repair(unit, False, f"push detection failed again: {pres.reason}")
         return Repair(unit, True, f"push events detected again ({pres.n_events} push(es))")
     if kind == "predictions":
         return Repair(unit, False, "predictions are made from a model file: run 'workbench predict' again")

@@ -3,9 +3,12 @@
 * :func:`make_dataset`: compute the push events the dataset needs (runs not done yet with its push
   config), then build the training table from the store.
 * :func:`fit_model`: build the dataset, fit and evaluate (both splits, grouped CV), save the model
-  with its provenance (configs, store snapshot, package versions, metrics).
+  with its provenance (configs, store snapshot, package versions, metrics, runs left out).
 * :func:`predict`: ingest new bags if given, then score every frame's target obstacle of the runs
   and store the predictions under the model's id.
+
+One run's failure costs that run only: a run whose push detection or scoring raises is left out,
+named with the reason in the result's ``skipped`` (and in the model file's ``skipped_runs``).
 """
 
 from __future__ import annotations
@@ -34,14 +37,15 @@ from workbench.analysis import (
     save_model,
 )
 from workbench.app.config import IngestConfig
+from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.ingest import IngestResult, ingest
 from workbench.app.provenance import package_versions
-from workbench.app.push import compute_push_events, load_push_config
+from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
 from workbench.core import AnalysisError, UsageError, config_hash, config_to_dict, load_config
 from workbench.store import TABLES, Store
 
 __all__ = ["DEFAULT_MODEL", "FitResult", "ModelSetup", "PredictResult", "fit_model", "load_model_configs",
-           "make_dataset", "predict"]
+           "make_dataset", "predict", "skipped_dataset_runs"]
 
 DEFAULT_MODEL = Path("pushability-model.pkl")
 """Model file used when ``--out`` / ``--model`` are not given."""
@@ -69,12 +73,20 @@ def make_dataset(store_root: Path, config: DatasetConfig | None = None, *, compu
     """The training table of the store at ``store_root``.
 
     With ``compute_push`` the push events of runs not yet processed with ``config.push`` are
-    computed and stored first (so the table's f_max is always the stored one).
+    computed and stored first (so the table's f_max is always the stored one); a run whose detection
+    fails is left out, its reason in :attr:`~workbench.analysis.Dataset.skipped`.
     """
     cfg = config or DatasetConfig()
+    failed: dict[str, str] = {}
     if compute_push:
-        compute_push_events(store_root, cfg.push)
-    return build_dataset(Store.open(store_root, readonly=True), cfg)
+        failed = {s.run_id: f"push detection failed: {s.reason}"
+                  for s in skipped_pushes(compute_push_events(store_root, cfg.push))}
+    return build_dataset(Store.open(store_root, readonly=True), cfg, failed=failed)
+
+
+def skipped_dataset_runs(dataset: Dataset, stage: str = "dataset") -> tuple[SkippedRun, ...]:
+    """The runs ``dataset`` left out because a stage failed on them, as ``stage``'s skipped runs."""
+    return skipped_from(stage, dataset.skipped)
 
 
 @dataclass(frozen=True)
@@ -85,6 +97,11 @@ class FitResult:
     model: PushabilityModel
     path: Path
     dataset: Dataset
+
+    @property
+    def skipped(self) -> tuple[SkippedRun, ...]:
+        """Runs left out because a stage failed on them, with the reason."""
+        return skipped_dataset_runs(self.dataset, "fit")
 
 
 def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEFAULT_MODEL) -> FitResult:
@@ -104,6 +121,7 @@ def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEF
         push_hash=dataset.push_hash, config=config_to_dict(cfg), config_hash=config_hash(cfg),
         run_ids=dataset.run_ids, versions=package_versions(),
         metrics={**evaluation.as_dict(), "dropped_runs": {k: list(v) for k, v in dataset.dropped.items()}},
+        skipped_runs=dict(dataset.skipped),
     )
     saved = save_model(model, Path(out))
     return FitResult(evaluation, saved, Path(out), dataset)
@@ -112,13 +130,15 @@ def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEF
 @dataclass(frozen=True)
 class PredictResult:
     """Predictions (the ``predictions`` table's columns), the model, the runs scored, the ingest
-    results of the bags given, and notes (runs without a target obstacle)."""
+    results of the bags given, notes (runs without a target obstacle) and the runs (or bags that
+    could not be ingested, by path) skipped with the reason."""
 
     table: pa.Table
     model: PushabilityModel
     run_ids: tuple[str, ...]
     ingest_results: tuple[IngestResult, ...] = ()
     notes: tuple[str, ...] = ()
+    skipped: tuple[SkippedRun, ...] = ()
 
 
 def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequence[Path] = (),
@@ -128,18 +148,22 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
     ingested first when they are not in the store yet).
 
     Predictions are stored as each run's ``predictions`` under the model's id (replacing earlier
-    ones of the same model) unless ``store_predictions`` is False.
+    ones of the same model) unless ``store_predictions`` is False. A bag that cannot be ingested, or
+    a run whose scoring or storing fails, is skipped (``skipped`` says why) and the others go on; an
+    :class:`AnalysisError` when no bag given could be ingested and no run id was given.
     """
     if not paths and not run_ids:
         raise UsageError("give bags to score or --runs with run ids of the store")
     model = load_model(model_path)
     results: tuple[IngestResult, ...] = ()
     ids = list(run_ids)
+    skipped: dict[str, str] = {}
     if paths:
         results = tuple(ingest(list(paths), store_root, ingest_config or IngestConfig(), jobs=jobs))
         failed = [r for r in results if r.run_id is None]
-        if failed:
+        if failed and len(failed) == len(results) and not ids:
             raise AnalysisError(f"cannot score {failed[0].path}: {failed[0].message}")
+        skipped.update({str(r.path): f"not ingested: {r.message}" for r in failed})
         ids += [r.run_id for r in results if r.run_id is not None and r.run_id not in ids]
     store = Store.open(store_root, readonly=not store_predictions)
     for run_id in ids:
@@ -149,17 +173,32 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
     frames = frames_for_prediction(store, ids, model.features_hash)
     scored = set(frames.column("run_id").to_pylist()) if frames.num_rows else set()
     notes = _unscored(store, model, [r for r in ids if r not in scored])
-    table = predict_frames(model, frames) if frames.num_rows else _empty_predictions()
+    tables: list[pa.Table] = []
+    for run_id in ids:
+        try:
+            rows = _predict_run(store, model, model_path, frames, run_id, store_predictions)
+        except RUN_FAULTS as err:
+            skipped[run_id] = fault_reason(err)
+            continue
+        tables.append(rows)
+    table = pa.concat_tables(tables) if tables else _empty_predictions()
+    return PredictResult(table, model, tuple(r for r in ids if r not in skipped), results, tuple(notes),
+                         skipped_from("predict", skipped))
+
+
+def _predict_run(store: Store, model: PushabilityModel, model_path: Path, frames: pa.Table, run_id: str,
+                 store_predictions: bool) -> pa.Table:
+    """Score one run's frames (rows of ``frames``) and store them under the model's id."""
+    mine = frames.filter(pc.equal(frames.column("run_id"), run_id)) if frames.num_rows else frames
+    rows = predict_frames(model, mine) if mine.num_rows else _empty_predictions()
     if store_predictions:
-        for run_id in ids:
-            rows = table.filter(pc.equal(table.column("run_id"), run_id))
-            with store.begin_run(run_id, scope_key=model.model_id, force=True) as writer:
-                if rows.num_rows:
-                    writer.append("predictions", rows)
-                writer.set_provenance(kind="predictions", model_id=model.model_id, model_path=str(model_path),
-                                      versions=package_versions())
-                writer.commit()
-    return PredictResult(table, model, tuple(ids), results, tuple(notes))
+        with store.begin_run(run_id, scope_key=model.model_id, force=True) as writer:
+            if rows.num_rows:
+                writer.append("predictions", rows)
+            writer.set_provenance(kind="predictions", model_id=model.model_id, model_path=str(model_path),
+                                  versions=package_versions())
+            writer.commit()
+    return rows
 
 
 def _unscored(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> list[str]:

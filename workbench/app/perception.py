@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.core import DecodeError, Interval, WorkbenchError, config_hash, load_config, validate_dataclass
 from workbench.decode import MessageTypes, PointCloud, TransformBuffer, decode_pointcloud2, decode_tf
 from workbench.features import FeatureConfig, FrameFeatures, compute_frame_features, load_compiled_kernels
@@ -36,6 +37,7 @@ __all__ = [
     "PerceptionConfig",
     "compute_features",
     "load_perception_config",
+    "skipped_features",
 ]
 
 OBSTACLE_FIELDS = ("obstacle", "is_target", "cx", "cy", "cz", "dx", "dy", "dz", "volume_m3", "shape_rms",
@@ -230,7 +232,8 @@ _NO_LABELS = np.zeros(0, dtype=np.int32)
 
 @dataclass(frozen=True)
 class FeatureRunResult:
-    """Outcome of recomputing one run's features."""
+    """Outcome of recomputing one run's features: ``status`` ``computed``, ``exists`` or ``failed``
+    (``message`` says why; nothing is stored for the run)."""
 
     run_id: str
     status: str
@@ -246,18 +249,29 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     """(Re)compute the features of stored runs by re-reading their source bags.
 
     Runs whose features for this config already exist are skipped unless ``force``. A source that
-    moved or changed (its size differs from the stored one) is reported, not read.
+    moved or changed (its size differs from the stored one) is reported, not read. A run whose
+    features cannot be computed (an error of :data:`~workbench.app.faults.RUN_FAULTS`, from reading
+    its bag or from a feature kernel) is a ``failed`` result and the other runs go on.
     """
     store = Store.open(store_root)
     known = store.run_ids()
     wanted = list(run_ids) if run_ids else known
     results = []
     for run_id in wanted:
-        res = _features_for_run(store, run_id, known, config, force)
+        t0 = time.perf_counter()
+        try:
+            res = _features_for_run(store, run_id, known, config, force)
+        except RUN_FAULTS as err:
+            res = FeatureRunResult(run_id, "failed", fault_reason(err), seconds=time.perf_counter() - t0)
         results.append(res)
         if on_result is not None:
             on_result(res)
     return results
+
+
+def skipped_features(results: Sequence[FeatureRunResult]) -> tuple[SkippedRun, ...]:
+    """The runs whose features could not be computed, with the reason."""
+    return skipped_from("features", [(r.run_id, r.message) for r in results if r.status == "failed"])
 
 
 def _features_for_run(store: Store, run_id: str, known: list[str], config: PerceptionConfig,

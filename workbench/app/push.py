@@ -5,7 +5,8 @@ For every run (all committed runs, or the ones named) the ``wrench`` rows are re
 ``push_events`` under the push config's hash (``features/<hash>/<run_id>/``), with the detector's
 health warnings and the config in the unit's provenance. A run with no wrench data, a flat or a
 saturated signal gets a warning, never an error; a run already computed with the same config is
-skipped unless ``force``.
+skipped unless ``force``. A run whose detection fails (an error of :data:`~workbench.app.faults.RUN_FAULTS`)
+gets a ``failed`` result naming the reason, nothing is stored for it, and the other runs go on.
 """
 
 from __future__ import annotations
@@ -19,22 +20,24 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.provenance import package_versions
 from workbench.core import config_hash, config_to_dict, load_config
 from workbench.features.push import PushConfig, PushDetection, detect_pushes
 from workbench.store import Store
 
 __all__ = ["PushRunResult", "compute_push_events", "detect_run_pushes", "load_push_config",
-           "push_event_columns"]
+           "push_event_columns", "skipped_pushes"]
 
-PushStatus = Literal["computed", "exists"]
+PushStatus = Literal["computed", "exists", "failed"]
 
 
 @dataclass(frozen=True)
 class PushRunResult:
-    """Outcome for one run: ``status`` ``computed`` or ``exists`` (already there, not recomputed),
-    the number of pushes, the run's f_max (None without a push) and the health warnings (each
-    prefixed with its topic)."""
+    """Outcome for one run: ``status`` ``computed``, ``exists`` (already there, not recomputed) or
+    ``failed`` (nothing stored; ``reason`` says why, and the warnings repeat it), the number of
+    pushes, the run's f_max (None without a push) and the health warnings (each prefixed with its
+    topic)."""
 
     run_id: str
     status: PushStatus
@@ -42,6 +45,7 @@ class PushRunResult:
     f_max_n: float | None
     warnings: tuple[str, ...]
     config_hash: str
+    reason: str = ""
 
 
 def load_push_config(path: Path | None, overrides: dict[str, Any] | None = None) -> PushConfig:
@@ -89,20 +93,33 @@ def compute_push_events(store_root: Path, config: PushConfig | None = None,
                         on_result: Callable[[PushRunResult], None] | None = None) -> list[PushRunResult]:
     """Detect and store the push events of ``run_ids`` (default: every run) in the store.
 
-    Returns one result per run in order (``on_result`` sees each as it finishes). Raises
+    Returns one result per run in order (``on_result`` sees each as it finishes); a run whose
+    detection fails is a ``failed`` result and the others go on. Raises
     :class:`~workbench.core.errors.StoreError` for a missing store or an unknown run id.
     """
     cfg = config or PushConfig()
     key = config_hash(cfg)
     store = Store.open(store_root)
     ids = store.run_ids() if run_ids is None else list(run_ids)
+    for run_id in ids:
+        if not store.has_run(run_id):
+            store.table("runs", [run_id])  # raises the store's "no run" error
     results: list[PushRunResult] = []
     for run_id in ids:
-        res = _one(store, run_id, cfg, key, force)
+        try:
+            res = _one(store, run_id, cfg, key, force)
+        except RUN_FAULTS as err:
+            why = fault_reason(err)
+            res = PushRunResult(run_id, "failed", 0, None, (f"push detection failed: {why}",), key, why)
         results.append(res)
         if on_result is not None:
             on_result(res)
     return results
+
+
+def skipped_pushes(results: Sequence[PushRunResult]) -> tuple[SkippedRun, ...]:
+    """The runs whose push detection failed, with the reason."""
+    return skipped_from("push_events", [(r.run_id, r.reason) for r in results if r.status == "failed"])
 
 
 def _existing(store: Store, run_id: str, key: str) -> PushRunResult:

@@ -8,6 +8,10 @@ re-read from the run's source bag, carried into the robot frame through the bag'
 does) and featurised again for the per-point labels. Runs replay in ``jobs`` worker processes;
 results go to the ``replays`` and ``replay_traces`` tables under the key ``<params hash>`` (cloud
 twins) or ``<params hash>-truth`` (truth twins).
+
+A run that cannot be replayed costs that run only: an error of
+:data:`~workbench.app.faults.RUN_FAULTS` while its case is gathered, replayed or stored (or its worker
+dies) is a ``failed`` outcome naming the reason, and the other runs go on.
 """
 
 from __future__ import annotations
@@ -16,14 +20,16 @@ import json
 import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.perception import PerceptionConfig
-from workbench.core import DecodeError, WorkbenchError, config_to_dict
+from workbench.core import DecodeError, ReplayError, WorkbenchError, config_to_dict
 from workbench.decode import MessageTypes, TransformBuffer, decode_pointcloud2, decode_tf
 from workbench.features import compute_frame_features
 from workbench.io import open_bag
@@ -43,7 +49,8 @@ from workbench.replay import (
 )
 from workbench.store import Store
 
-__all__ = ["CalibrationReport", "calibrate_runs", "load_case", "replay_key", "replay_runs", "sidecar_path"]
+__all__ = ["CalibrationReport", "calibrate_runs", "load_case", "replay_key", "replay_runs", "sidecar_path",
+           "skipped_replays"]
 
 
 def replay_key(params: ReplayParams, truth: bool) -> str:
@@ -260,13 +267,29 @@ def _replay_one(
     store = Store.open(Path(store_root))
     try:
         case = load_case(store, run_id, truth, perception)
-    except WorkbenchError as err:
-        outcome = ReplayOutcome(run_id, "truth" if truth else "cloud", "failed", str(err))
-    else:
         outcome = replay_case(case, params)
+    except RUN_FAULTS as err:
+        outcome = _failed(run_id, truth, err)
     if write and store.has_run(run_id):
-        store_outcome(store, outcome, params)
+        try:
+            store_outcome(store, outcome, params)
+        except RUN_FAULTS as err:
+            outcome = _failed(run_id, truth, err, "its result could not be stored: ")
     return outcome
+
+
+def _failed(run_id: str, truth: bool, err: BaseException, prefix: str = "") -> ReplayOutcome:
+    return ReplayOutcome(run_id, "truth" if truth else "cloud", "failed", prefix + fault_reason(err))
+
+
+def skipped_replays(outcomes: Sequence[ReplayOutcome]) -> tuple[SkippedRun, ...]:
+    """The runs that could not be replayed (every status but ``ok``), with the status and reason."""
+    return skipped_from("replay", [(o.run_id, f"{o.status}: {o.message}") for o in outcomes
+                                   if o.status != "ok"])
+
+
+_WORKER_FAULTS: tuple[type[Exception], ...] = (*RUN_FAULTS, BrokenProcessPool)
+"""What a replay worker's future may raise for one run (a worker that died breaks the pool)."""
 
 
 def _pool(jobs: int) -> ProcessPoolExecutor:
@@ -286,8 +309,9 @@ def replay_runs(
 ) -> list[ReplayOutcome]:
     """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
 
-    Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says why.
-    Results come back in run order; ``on_result`` sees each as it is ready.
+    Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says why (a
+    worker that died is a ``failed`` outcome too). Results come back in run order; ``on_result``
+    sees each as it is ready.
     """
     perc = perception or PerceptionConfig()
     store = Store.open(store_root)
@@ -302,8 +326,11 @@ def replay_runs(
         return results
     with _pool(jobs) as pool:
         futures = [pool.submit(_replay_one, str(store.root), rid, params, truth, perc, write) for rid in ids]
-        for fut in futures:
-            res = fut.result()
+        for rid, fut in zip(ids, futures, strict=True):
+            try:
+                res = fut.result()
+            except _WORKER_FAULTS as err:
+                res = _failed(rid, truth, err, "the replay worker failed: ")
             results.append(res)
             if on_result is not None:
                 on_result(res)
@@ -323,6 +350,7 @@ class CalibrationReport:
     held_out_after: float
     held_out: tuple[ReplayOutcome, ...]
     held_out_source: str = "cloud"
+    skipped: tuple[SkippedRun, ...] = ()
 
 
 class _PoolEvaluator:
@@ -354,12 +382,20 @@ def calibrate_runs(
     """Fit ``names`` to ``run_ids``, write the calibrated parameter file to ``out_path``, and replay
     ``held_out`` with the nominal and the calibrated parameters. ``truth`` builds the fit runs' twins
     from the truth sidecars; ``held_out_truth`` does so for the held-out runs (None: as ``truth``), so
-    a friction fitted on true geometry can be checked on twins built from the cloud."""
+    a friction fitted on true geometry can be checked on twins built from the cloud. A run whose
+    case cannot be gathered is left out (``skipped`` says why); a :class:`ReplayError` when no fit
+    run is left."""
     perc = perception or PerceptionConfig()
     store = Store.open(store_root)
-    fit_cases = [load_case(store, r, truth, perc) for r in run_ids]
+    problems: dict[str, str] = {}
+    fit_cases = _cases(store, run_ids, truth, perc, problems)
+    if not fit_cases:
+        why = "; ".join(f"{r}: {m}" for r, m in problems.items()) or "no run given"
+        raise ReplayError(f"no run to calibrate on ({why})")
     held_from_truth = truth if held_out_truth is None else held_out_truth
-    held_cases = [load_case(store, r, held_from_truth, perc) for r in held_out]
+    held_cases = _cases(store, held_out, held_from_truth, perc, problems)
+    run_ids = [c.run_id for c in fit_cases]
+    held_out = [c.run_id for c in held_cases]
     pool = _pool(jobs) if jobs > 1 else None
     try:
         evaluator = _PoolEvaluator(pool)
@@ -396,4 +432,17 @@ def calibrate_runs(
         held_out_after=mean_error(after),
         held_out=tuple(after),
         held_out_source="truth" if held_from_truth else "cloud",
+        skipped=skipped_from("replay", problems),
     )
+
+
+def _cases(store: Store, run_ids: Sequence[str], truth: bool, perception: PerceptionConfig,
+           problems: dict[str, str]) -> list[ReplayCase]:
+    """The replay cases of ``run_ids``; a run whose case cannot be gathered goes to ``problems``."""
+    cases = []
+    for run_id in run_ids:
+        try:
+            cases.append(load_case(store, run_id, truth, perception))
+        except RUN_FAULTS as err:
+            problems[run_id] = fault_reason(err)
+    return cases

@@ -3,7 +3,9 @@
 
 Every section is built on its own: a section whose data is missing (no labels, no model, no push
 events, no replays) or that fails to compute says why in its ``missing`` text; the report is
-always written.
+always written. Runs a stage failed on are listed in a note at the top with the reason: those the
+model file says its fit left out, runs without the push events or the features the others have,
+failed replays, runs a section could not draw, and any the caller hands in.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from workbench.analysis import (
     resolve_features_hash,
     split_indices,
 )
+from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason
 from workbench.app.model import ModelSetup
 from workbench.core import AnalysisError, UsageError, WorkbenchError, config_from_mapping, config_hash
 from workbench.report import DataTable, ReportContext, ReportFiles, ReportFormat, Section, render_report
@@ -84,6 +87,11 @@ class ReportResult:
     seconds: float = 0.0
     notes: tuple[str, ...] = field(default_factory=tuple)
 
+    @property
+    def skipped(self) -> tuple[SkippedRun, ...]:
+        """The runs the report lists as left out by a stage, with the stage and the reason."""
+        return tuple(SkippedRun(run, stage, why) for run, stage, why in self.context.skipped)
+
 
 def default_report_dir(store_root: Path) -> Path:
     """``reports/<store folder name>/`` (relative to the working directory)."""
@@ -97,10 +105,14 @@ def make_report(
     model_path: Path | None = None,
     fmt: ReportFormat = "both",
     config: ReportConfig | None = None,
+    skipped: Sequence[SkippedRun] = (),
 ) -> ReportResult:
-    """Build the report context of the store at ``store_root`` and render it under ``out_dir``."""
+    """Build the report context of the store at ``store_root`` and render it under ``out_dir``.
+
+    ``skipped``: runs earlier stages of the caller left out, listed in the report's note with those
+    the report finds itself."""
     t0 = time.perf_counter()
-    ctx = build_context(store_root, model_path=model_path, config=config)
+    ctx = build_context(store_root, model_path=model_path, config=config, skipped=skipped)
     files = render_report(ctx, out_dir or default_report_dir(store_root), fmt)
     return ReportResult(ctx, files, time.perf_counter() - t0)
 
@@ -122,6 +134,11 @@ class _Env:
     delta_n: float
     push_hash: str | None
     features_hash: str | None
+    skipped: dict[tuple[str, str], str] = field(default_factory=dict)
+
+    def skip(self, run_id: str, stage: str, reason: str) -> None:
+        """Record that ``stage`` left ``run_id`` out (the first reason per run and stage is kept)."""
+        self.skipped.setdefault((run_id, stage), reason)
 
     def rows(self, sql: str) -> list[dict[str, Any]]:
         result: list[dict[str, Any]] = self.con.sql(sql).to_arrow_table().to_pylist()
@@ -129,9 +146,14 @@ class _Env:
 
 
 def build_context(
-    store_root: Path, *, model_path: Path | None = None, config: ReportConfig | None = None
+    store_root: Path,
+    *,
+    model_path: Path | None = None,
+    config: ReportConfig | None = None,
+    skipped: Sequence[SkippedRun] = (),
 ) -> ReportContext:
-    """Query the store (and the model file) into a :class:`ReportContext`."""
+    """Query the store (and the model file) into a :class:`ReportContext`; ``skipped``: runs
+    earlier stages left out, shown with those the report finds (see the module docstring)."""
     cfg = config or ReportConfig()
     store = Store.open(Path(store_root), readonly=True)
     model, problem = None, None
@@ -161,6 +183,7 @@ def build_context(
             "WHERE run_id IN (SELECT run_id FROM sel)"
         )[0]
         sections = tuple(_safe(key, builder, env) for key, builder in _BUILDERS.items())
+        _find_skipped(env)
     finally:
         con.close()
     selection = (
@@ -192,7 +215,49 @@ def build_context(
         delta,
         sections,
         prov,
+        _skipped_rows(env, skipped),
     )
+
+
+def _find_skipped(env: _Env) -> None:
+    """Record the selected runs earlier stages left out: the model's fit, runs without the push
+    events or features most runs have, failed replays."""
+    import duckdb
+
+    selected = set(env.run_ids)
+    if env.model is not None:
+        for run, why in sorted(env.model.skipped_runs.items()):
+            if run in selected:
+                env.skip(run, "fit", why)
+    fitted = {run for run, stage in env.skipped if stage == "fit"}
+    try:
+        if env.push_hash is not None:
+            done = set(env.store.run_ids(env.push_hash))
+            with_force = [r["run_id"] for r in env.rows(
+                f"SELECT run_id FROM runs WHERE {_SEL} AND n_wrench > 0 ORDER BY run_id")]
+            for run in with_force if done else ():
+                if run not in done and run not in fitted:
+                    env.skip(run, "push_events", f"no push events under push config {env.push_hash} (the "
+                             "detection failed or was not run; see `workbench push-events`)")
+        if env.features_hash is not None:
+            done = set(env.store.run_ids(env.features_hash))
+            for run in env.run_ids if done else ():
+                if run not in done:
+                    env.skip(run, "features", f"no obstacle features under feature config "
+                             f"{env.features_hash} (computing them failed or was not run; see "
+                             "`workbench features`)")
+        for r in env.rows(f"SELECT run_id, message FROM replays WHERE {_SEL} AND status = 'failed' "
+                          "ORDER BY run_id, params_hash"):
+            env.skip(str(r["run_id"]), "replay", str(r["message"]))
+    except (WorkbenchError, duckdb.Error):
+        return  # a store without one of these tables has nothing of that stage to report
+
+
+def _skipped_rows(env: _Env, extra: Sequence[SkippedRun]) -> tuple[tuple[str, str, str], ...]:
+    rows = {(s.run_id, s.stage): s.reason for s in extra}
+    for key, why in env.skipped.items():
+        rows.setdefault(key, why)
+    return tuple((run, stage, why) for (run, stage), why in sorted(rows.items()))
 
 
 def _select_runs(con: duckdb.DuckDBPyConnection, store: Store, cfg: ReportConfig) -> list[str]:
@@ -206,6 +271,9 @@ def _select_runs(con: duckdb.DuckDBPyConnection, store: Store, cfg: ReportConfig
             raise UsageError(f"no run {missing[0]!r} in the store at {store.root}")
         ids = [r for r in all_ids if r in set(cfg.run_ids)]
     if cfg.where:
+        from workbench.store import check_read_only
+
+        check_read_only(con, f"SELECT 1 WHERE ({cfg.where})")  # a condition, not a way to run statements
         try:
             found = {
                 str(r[0])
@@ -594,32 +662,21 @@ def _traces(env: _Env) -> Section:
     trace_rows: list[dict[str, Any]] = []
     event_rows: list[dict[str, Any]] = []
     n_samples = 0
+    shown = []
     for run in chosen:
         m = run_col == run
-        t_ns, f = stamps[m], force[m]
-        n_samples += int(t_ns.size)
-        t0 = int(t_ns[0])
-        step = max(1, math.ceil(t_ns.size / env.cfg.trace_points))
-        trace_rows += [
-            {"run_id": run, "t_s": (int(a) - t0) / 1e9, "force_n": float(b)}
-            for a, b in zip(t_ns[::step], f[::step], strict=True)
-        ]
-        for e in (e for e in events if e["run_id"] == run):
-            i = int(np.clip(np.searchsorted(t_ns, e["peak_ns"]), 0, t_ns.size - 1))
-            event_rows.append(
-                {
-                    "run_id": run,
-                    "event": e["event"],
-                    "onset_s": (e["onset_ns"] - t0) / 1e9,
-                    "peak_s": (e["peak_ns"] - t0) / 1e9,
-                    "end_s": (e["end_ns"] - t0) / 1e9,
-                    "peak_force_n": float(f[i]),
-                    "f_max_n": e["f_max_n"],
-                }
-            )
+        try:
+            runs_traces, runs_events = _run_trace(env, run, stamps[m], force[m], events)
+        except RUN_FAULTS as err:
+            env.skip(run, "report", f"force trace: {fault_reason(err)}")
+            continue
+        shown.append(run)
+        n_samples += int(np.count_nonzero(m))
+        trace_rows += runs_traces
+        event_rows += runs_events
     caption = (
         f"Force magnitude |F| = √(fx²+fy²+fz²) of the raw wrench samples (N, untared) of "
-        f"{len(chosen)} of "
+        f"{len(shown)} of "
         f"{len(have)} runs with wrench data ({n_samples} samples; at most {env.cfg.trace_points} "
         f"points "
         "drawn per run). Selection rule: runs with push events first, then by run id, capped at "
@@ -638,6 +695,33 @@ def _traces(env: _Env) -> Section:
             ),
         ),
     )
+
+
+def _run_trace(
+    env: _Env, run: str, t_ns: np.ndarray, f: np.ndarray, events: Sequence[Mapping[str, Any]]
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """One run's trace rows (at most ``trace_points``) and its push events' rows."""
+    t0 = int(t_ns[0])
+    step = max(1, math.ceil(t_ns.size / env.cfg.trace_points))
+    trace_rows = [
+        {"run_id": run, "t_s": (int(a) - t0) / 1e9, "force_n": float(b)}
+        for a, b in zip(t_ns[::step], f[::step], strict=True)
+    ]
+    event_rows = []
+    for e in (e for e in events if e["run_id"] == run):
+        i = int(np.clip(np.searchsorted(t_ns, e["peak_ns"]), 0, t_ns.size - 1))
+        event_rows.append(
+            {
+                "run_id": run,
+                "event": e["event"],
+                "onset_s": (e["onset_ns"] - t0) / 1e9,
+                "peak_s": (e["peak_ns"] - t0) / 1e9,
+                "end_s": (e["end_ns"] - t0) / 1e9,
+                "peak_force_n": float(f[i]),
+                "f_max_n": e["f_max_n"],
+            }
+        )
+    return trace_rows, event_rows
 
 
 def _quality(env: _Env) -> Section:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.app.config import IngestConfig
+from workbench.app.faults import SkippedRun
 from workbench.app.ingest import IngestResult, ingest
 from workbench.app.label import import_labels
 from workbench.app.model import ModelSetup, fit_model
@@ -56,6 +57,7 @@ class DemoResult:
     metrics: dict[str, Any] = field(default_factory=dict)
     n_labelled: int = 0
     report: Path | None = None
+    skipped: tuple[SkippedRun, ...] = ()
 
 
 def write_truth_labels(results: list[IngestResult], out: Path) -> int:
@@ -183,10 +185,13 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
     if (state.get("report_inputs") == report_inputs and report_file.is_file()
             and (out_dir / "report.pdf").is_file()):
         say(f"the report in {out_dir} is of these very runs, labels and model: kept")
+        skipped = tuple(SkippedRun(**s) for s in state.get("skipped", []))
     else:
         say(f"rendering the report into {out_dir}")
-        report_file = make_report(store_dir, out_dir, model_path=model_path, fmt="both").files.main
-        write_json_atomic(out_dir / DEMO_STATE_FILE, {**state, "report_inputs": report_inputs})
+        report = make_report(store_dir, out_dir, model_path=model_path, fmt="both")
+        report_file, skipped = report.files.main, report.skipped
+        write_json_atomic(out_dir / DEMO_STATE_FILE, {**state, "report_inputs": report_inputs,
+                                                      "skipped": [s.as_dict() for s in skipped]})
     stage_s["report"] = time.perf_counter() - t
     store = Store.open(store_dir, readonly=True)
     summary = store.query(
@@ -199,4 +204,4 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
         "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
         "ORDER BY run").to_pylist()
     return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path, metrics, n_labelled,
-                      report_file)
+                      report_file, skipped)

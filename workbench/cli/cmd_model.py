@@ -1,7 +1,9 @@
 """Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``.
 
 Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the heavy
-modules (scikit-learn, the analysis layer) are imported inside the commands.
+modules (scikit-learn, the analysis layer) are imported inside the commands. A run the stage failed
+on is a ``SKIPPED <run> <reason>`` line on standard error (and in ``--json``'s ``skipped`` list), and
+the command exits 3.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, EXIT_OK, StoreOpt, echo_err, format_table
+from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err, format_table
+from workbench.cli.skipped import echo_skipped, skipped_json, skipped_status
 
 if TYPE_CHECKING:
     from workbench.app.model import FitResult
@@ -57,21 +60,27 @@ def push_events(
     json_out: JsonOpt = False,
 ) -> int:
     """Detect the pushes in stored runs' force streams (tare, onset, f_max, plateau, outcome guess)."""
-    from workbench.app.push import compute_push_events, load_push_config
+    from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
 
     cfg = load_push_config(config)
     results = compute_push_events(store, cfg, _ids(runs) or None, force=force)
+    skipped = skipped_pushes(results)
+    status = skipped_status(skipped, len(results) - len(skipped))
     if json_out:
+        # one object per run (a failed run: status "failed" and its reason), as before the skip rule
         typer.echo(json.dumps([{"run_id": r.run_id, "status": r.status, "n_events": r.n_events,
                                 "f_max_n": r.f_max_n, "warnings": list(r.warnings),
-                                "config_hash": r.config_hash} for r in results], indent=2))
-        return EXIT_OK
+                                "config_hash": r.config_hash, "reason": r.reason or None} for r in results],
+                              indent=2))
+        echo_skipped(skipped)
+        return status
     import pyarrow as pa
 
     rows = [{"run_id": r.run_id, "status": r.status, "events": r.n_events, "f_max_n": r.f_max_n,
              "warnings": list(r.warnings)} for r in results]
     typer.echo(format_table(pa.Table.from_pylist(rows), "table") if rows else "no runs in the store")
-    return EXIT_OK
+    echo_skipped(skipped)
+    return status
 
 
 def dataset(
@@ -84,24 +93,27 @@ def dataset(
 ) -> int:
     """Build the training table: one row per frame with the target obstacle's features and run labels."""
     from workbench.analysis import export_dataset
-    from workbench.app.model import load_model_configs, make_dataset
+    from workbench.app.model import load_model_configs, make_dataset, skipped_dataset_runs
 
     ds = make_dataset(store, load_model_configs(config).dataset)
+    skipped = skipped_dataset_runs(ds)
     if out is not None:
         export_dataset(ds.table, fmt.value, out)
     summary = {"n_rows": ds.n_rows, "n_runs": ds.n_runs, "features_hash": ds.features_hash,
                "push_hash": ds.push_hash, "labels_view": ds.labels_view, "out": str(out) if out else None,
-               "dropped": {k: list(v) for k, v in ds.dropped.items()}}
+               "dropped": {k: list(v) for k, v in ds.dropped.items()}, "skipped": skipped_json(skipped)}
     if json_out:
         typer.echo(json.dumps(summary, indent=2))
-        return EXIT_OK
+        echo_skipped(skipped)
+        return skipped_status(skipped)
     per_run = _per_run(ds.table)
     typer.echo(format_table(per_run, "table"))
     typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs" + (f", written to {out}" if out else ""))
     for reason, ids in ds.dropped.items():
         if ids:
             typer.echo(f"left out ({reason}): {', '.join(ids)}")
-    return EXIT_OK
+    echo_skipped(skipped)
+    return skipped_status(skipped)
 
 
 def _per_run(table: Any) -> Any:
@@ -137,10 +149,12 @@ def fit(
     res = fit_model(store, load_model_configs(config, overrides), out)
     if json_out:
         typer.echo(json.dumps({**res.evaluation.as_dict(), "model": str(res.path),
-                               "model_id": res.model.model_id}, indent=2))
-        return EXIT_OK
-    typer.echo(_fit_text(res))
-    return EXIT_OK
+                               "model_id": res.model.model_id, "skipped": skipped_json(res.skipped)},
+                              indent=2))
+    else:
+        typer.echo(_fit_text(res))
+    echo_skipped(res.skipped)
+    return skipped_status(res.skipped)
 
 
 def collinearity_note(coefs: Mapping[str, Any]) -> str:
@@ -201,16 +215,20 @@ def predict(
                       ingest_config=load_ingest_config(config))
     for note in res.notes:
         echo_err(f"note: {note}")
+    status = skipped_status(res.skipped, len(res.run_ids))
     if json_out:
         rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
                 for row in res.table.to_pylist()]
         typer.echo(json.dumps({"model_id": res.model.model_id, "run_ids": list(res.run_ids),
-                               "notes": list(res.notes), "predictions": rows}, indent=2))
-        return EXIT_OK
+                               "notes": list(res.notes), "predictions": rows,
+                               "skipped": skipped_json(res.skipped)}, indent=2))
+        echo_skipped(res.skipped)
+        return status
     cols = ["run_id", "frame_index", "stamp_ns", "obstacle", "f_pred_n", "f_std_n", "p_pushable", "decision",
             "vpp_class"]
     typer.echo(format_table(res.table.select(cols), "table"))
-    return EXIT_OK
+    echo_skipped(res.skipped)
+    return status
 
 
 def register(app: typer.Typer) -> None:

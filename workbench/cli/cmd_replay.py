@@ -9,7 +9,8 @@ from typing import Annotated, Any
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, EXIT_FAILURE, EXIT_OK, StoreOpt, echo_err, format_table
+from workbench.cli.common import DEFAULT_STORE, EXIT_FAILURE, StoreOpt, echo_err, format_table
+from workbench.cli.skipped import echo_skipped, skipped_status
 
 __all__ = ["register"]
 
@@ -74,8 +75,11 @@ def replay(
         Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")
     ] = Path("replay-calibrated.toml"),
 ) -> int:
-    """Replay each run's logged push against a twin built from its point cloud (or its ground truth)."""
-    from workbench.app.replay import calibrate_runs, replay_runs
+    """Replay each run's logged push against a twin built from its point cloud (or its ground truth).
+
+    A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
+    (1 when no run could be replayed)."""
+    from workbench.app.replay import calibrate_runs, replay_runs, skipped_replays
     from workbench.core import WorkbenchError
     from workbench.replay import load_params
 
@@ -99,6 +103,7 @@ def replay(
                 "held_out_before": _num(rep.held_out_before),
                 "held_out_after": _num(rep.held_out_after),
                 "path": [{"values": s.values, "objective": s.objective} for s in res.path],
+                "skipped": [s.as_dict() for s in rep.skipped],
             }
             typer.echo(
                 json.dumps(doc, indent=2)
@@ -115,7 +120,8 @@ def replay(
                     ]
                 )
             )
-            return EXIT_OK
+            echo_skipped(rep.skipped)
+            return skipped_status(rep.skipped)
         outcomes = replay_runs(store, runs, cfg, truth=truth, jobs=jobs)
     except WorkbenchError as err:
         echo_err(f"error: {err}")
@@ -139,10 +145,9 @@ def replay(
             "mass_kg",
         )
         typer.echo(format_table(pa.Table.from_pylist([{k: r[k] for k in cols} for r in rows]), "table"))
-        for r in rows:
-            if r["status"] != "ok":
-                echo_err(f"{r['run_id']}: {r['status']}: {r['message']}")
-    return EXIT_OK if all(r["status"] == "ok" for r in rows) else EXIT_FAILURE
+    skipped = skipped_replays(outcomes)
+    echo_skipped(skipped)
+    return skipped_status(skipped, len(outcomes) - len(skipped))
 
 
 def register(app: typer.Typer) -> None:

@@ -12,7 +12,8 @@ from typing import Annotated
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, EXIT_OK, StoreOpt
+from workbench.cli.common import DEFAULT_STORE, StoreOpt
+from workbench.cli.skipped import echo_skipped, skipped_status
 
 __all__ = ["register"]
 
@@ -41,7 +42,10 @@ def report(
     ] = None,
     max_traces: Annotated[int, typer.Option("--max-traces", help="Runs in the force-trace grids.")] = 12,
 ) -> int:
-    """Render the report: campaign summary, force, model, perception, traces, VPP and replay sections."""
+    """Render the report: campaign summary, force, model, perception, traces, VPP and replay sections.
+
+    Runs a stage left out (the model's fit, push events, features, replays) are listed in the report
+    and as SKIPPED lines, and the command exits 3."""
     from workbench.app.report import ReportConfig, make_report
 
     ids = tuple(r for item in runs or [] for r in item.split(",") if r)
@@ -59,7 +63,8 @@ def report(
     if result.files.pdf is not None:
         typer.echo(f"PDF: {result.files.pdf} ({result.files.n_pages} pages)")
     typer.echo(f"Open: {result.files.main}")
-    return EXIT_OK
+    echo_skipped(result.skipped)
+    return skipped_status(result.skipped)
 
 
 def register(app: typer.Typer) -> None:

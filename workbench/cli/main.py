@@ -118,8 +118,10 @@ def ingest(
                          on_result=lambda r: typer.echo(_status_line(r)))
     if not results:
         raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
-    n_ok = sum(r.status in ("ingested", "exists") for r in results)
-    typer.echo(f"{n_ok} of {len(results)} input(s) stored in {store}")
+    n_ok = sum(r.status in ("ingested", "exists", "damaged") for r in results)
+    n_damaged = sum(r.status == "damaged" for r in results)
+    typer.echo(f"{n_ok} of {len(results)} input(s) stored in {store}"
+               + (f" ({n_damaged} damaged, partly read)" if n_damaged else ""))
     if any(r.status == "failed" for r in results):
         return EXIT_FAILURE
     if any(r.status == "damaged" for r in results):
@@ -138,18 +140,28 @@ def features(
     = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute features that exist.")] = False,
 ) -> int:
-    """Compute perception features (the obstacles table) for stored runs, re-reading their bags."""
-    from workbench.app.perception import compute_features, load_perception_config
+    """Compute perception features (the obstacles table) for stored runs, re-reading their bags.
+
+    A run whose features cannot be computed is a SKIPPED line (exit 3; 1 when every run failed)."""
+    from workbench.app.perception import (
+        FeatureRunResult,
+        compute_features,
+        load_perception_config,
+        skipped_features,
+    )
+    from workbench.cli.skipped import echo_skipped, skipped_status
 
     cfg = load_perception_config(config, profile)
     typer.echo(f"feature config {cfg.key}")
 
-    def line(r: object) -> None:
-        typer.echo(f"{r.status:8} {r.run_id}  frames={r.n_frames} obstacles={r.n_obstacles} "  # type: ignore[attr-defined]
-                   f"({r.seconds:.1f} s) {r.message}")  # type: ignore[attr-defined]
+    def line(r: FeatureRunResult) -> None:
+        typer.echo(f"{r.status:8} {r.run_id}  frames={r.n_frames} obstacles={r.n_obstacles} "
+                   f"({r.seconds:.1f} s) {r.message}")
 
     results = compute_features(store, cfg, runs_, force=force, on_result=line)
-    return EXIT_FAILURE if any(r.status == "failed" for r in results) else EXIT_OK
+    skipped = skipped_features(results)
+    echo_skipped(skipped)
+    return skipped_status(skipped, len(results) - len(skipped))
 
 
 @app.command()
@@ -343,8 +355,13 @@ def demo(
     typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
     if res.report is not None:
         typer.echo(f"Report: open {res.report}")
-    bad = [r for r in res.ingest_results if r.status in ("failed", "damaged") or r.warnings]
-    return EXIT_FAILURE if bad else EXIT_OK
+    from workbench.cli.skipped import echo_skipped
+
+    echo_skipped(res.skipped)
+    if any(r.status == "failed" for r in res.ingest_results):
+        return EXIT_FAILURE
+    partial = res.skipped or any(r.status == "damaged" or r.warnings for r in res.ingest_results)
+    return EXIT_DAMAGED if partial else EXIT_OK
 
 
 def _register_commands() -> None:

@@ -130,8 +130,9 @@ class Section:
 
 @dataclass(frozen=True)
 class ReportContext:
-    """Everything a report shows: the store it describes, the run selection, totals and sections
-    (in :data:`SECTION_TITLES` order)."""
+    """Everything a report shows: the store it describes, the run selection, totals, sections (in
+    :data:`SECTION_TITLES` order) and ``skipped``: the selected runs a stage left out because it
+    failed on them, as ``(run_id, stage, reason)``, shown in a note at the top."""
 
     title: str
     store_name: str
@@ -142,6 +143,7 @@ class ReportContext:
     delta_n: float
     sections: tuple[Section, ...]
     provenance: Mapping[str, str] = field(default_factory=dict)
+    skipped: tuple[tuple[str, str, str], ...] = ()
 
     def __post_init__(self) -> None:
         keys = [s.key for s in self.sections]
@@ -152,6 +154,10 @@ class ReportContext:
             )
         if len(set(keys)) != len(keys):
             raise ReportError("a report section appears twice")
+
+    def skipped_table(self) -> DataTable:
+        """The skipped runs as a table (``run_id``, ``stage``, ``reason``)."""
+        return DataTable("skipped_runs", ("run_id", "stage", "reason"), self.skipped)
 
     def section(self, key: str) -> Section:
         """The section called ``key``."""

@@ -6,6 +6,7 @@ Layout of ``out``::
     report.pdf             one page per figure or missing section (vector), numbered
     figures/<name>.svg     every figure, also as .png
     data/<section>__<table>.csv   the numbers behind every figure and table
+    data/skipped_runs.csv  the runs a stage left out because it failed on them (when there are any)
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import io
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final, Literal
 
@@ -116,6 +117,9 @@ nav ol { columns: 2; } .meta { color: #555; font-size: .9rem; }
 {{ ctx.generated }}</p>
 {% if ctx.provenance %}<p class="meta">{% for k, v in ctx.provenance.items() %}{{ k }}: {{ v }}
 {% if not loop.last %} · {% endif %}{% endfor %}</p>{% endif %}
+{% if ctx.skipped %}<div class="missing" id="skipped"><b>{{ ctx.skipped|length }} run(s) left out because
+a stage failed on them</b> (data/skipped_runs.csv):<ul>{% for run, stage, reason in ctx.skipped %}
+<li><code>{{ run }}</code> ({{ stage }}): {{ reason }}</li>{% endfor %}</ul></div>{% endif %}
 <nav><ol>{% for s in sections %}<li><a href="#{{ s.section.key }}">{{ s.section.title }}</a></li>
 {% endfor %}</ol></nav>
 {% for s in sections %}
@@ -188,6 +192,10 @@ def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both")
     html_sections: list[_HtmlSection] = []
     pdf_pages: list[tuple[Section, ReportFigure | None]] = []
     number = 0
+    if ctx.skipped:
+        path = data_dir / "skipped_runs.csv"
+        path.write_text(ctx.skipped_table().to_csv(), encoding="utf-8")
+        data_files.append(path)
     with report_style():
         for section in ctx.sections:
             tables_html = []
@@ -198,8 +206,12 @@ def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both")
                 tables_html.append(_table_html(table, path.name))
             try:
                 figures = section_figures(section)
-            except (ValueError, KeyError, TypeError) as err:  # a rendering bug must not lose the report
-                raise ReportError(f"cannot draw the figures of section {section.key!r} ({err})") from err
+            except (ValueError, LookupError, TypeError, ArithmeticError, ReportError) as err:
+                # a rendering bug (or one run's odd numbers) must not lose the report: the section
+                # keeps its text and tables and says why its figures are missing
+                figures = []
+                why = f"The figures of this section could not be drawn ({type(err).__name__}: {err})."
+                section = replace(section, notes=(*section.notes, why))
             html_figs = []
             pdf_pages.append((section, None))
             for fig in figures:
@@ -241,6 +253,11 @@ def _write_pdf(
         f"Generated: {ctx.generated}",
     ]
     cover += [f"{k}: {v}" for k, v in ctx.provenance.items()]
+    if ctx.skipped:
+        cover += ["", f"{len(ctx.skipped)} run(s) left out because a stage failed on them:"]
+        cover += [f"  {run} ({stage}): {reason}" for run, stage, reason in ctx.skipped[:20]]
+        if len(ctx.skipped) > 20:
+            cover.append(f"  ... and {len(ctx.skipped) - 20} more in data/skipped_runs.csv")
     cover += [""] + [
         f"{s.number}. {s.title}" + (f" - {s.missing}" if s.missing else "") for s in ctx.sections
     ]

@@ -46,6 +46,7 @@ from workbench.store.schemas import (
     write_schema_files,
 )
 from workbench.store.store import ExportFormat, Store
+from workbench.store.views import QueryRefusedError, check_read_only
 from workbench.store.writer import RunWriter
 
 __all__ = [
@@ -65,6 +66,7 @@ __all__ = [
     "LabelLog",
     "LabelValue",
     "Problem",
+    "QueryRefusedError",
     "RunWriter",
     "Scope",
     "Store",
@@ -72,6 +74,7 @@ __all__ = [
     "TableData",
     "TableSchema",
     "WriteResult",
+    "check_read_only",
     "label_view_schema",
     "labels_document",
     "set_aside",
