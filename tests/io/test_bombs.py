@@ -18,7 +18,7 @@ WORKBENCH = Path(sys.executable).parent / "workbench"
 PEAK_LIMIT_MB = 200
 EXIT_DAMAGED = 3
 
-_LIMIT = r"more than the 256\.0 MiB limit \(workbench\.io\.compression\.MAX_DECOMPRESSED_BYTES\)"
+_LIMIT = r"more than the 256\.0 MiB limit \(raise it with WORKBENCH_MAX_DECOMPRESSED_MIB=N \(MiB\)\)"
 _DECLARES = r"data declares 400\.0 MiB uncompressed, " + _LIMIT
 _READ = r"; 1 of its messages read"
 
@@ -117,3 +117,21 @@ def test_a_streamed_payload_without_a_declared_size_stops_at_the_configured_ceil
     assert peak_mb < PEAK_LIMIT_MB, f"peak RSS {peak_mb:.0f} MB\n{output}"
     assert "payloads skipped (zstd data inflates past the 16.0 MiB limit" in output
     assert "wrench=1 " in output
+
+
+def test_the_ceiling_is_set_for_a_whole_command_by_an_environment_variable(tmp_path: Path) -> None:
+    bag = write_rosbag2_message_bomb(tmp_path / "bomb", inflated=400 * MB, content_size=False)
+    os.environ["WORKBENCH_MAX_DECOMPRESSED_MIB"] = "16"
+    try:
+        code, output, peak_mb = _run([str(WORKBENCH), "ingest", str(bag), "--store", str(tmp_path / "store"),
+                                      "--no-features"], tmp_path / "out.txt")
+        assert code == EXIT_DAMAGED, output
+        assert peak_mb < PEAK_LIMIT_MB, f"peak RSS {peak_mb:.0f} MB\n{output}"
+        assert "16.0 MiB" in output
+        os.environ["WORKBENCH_MAX_DECOMPRESSED_MIB"] = "lots"
+        code, output, _ = _run([str(WORKBENCH), "ingest", str(bag), "--store", str(tmp_path / "s2"),
+                                "--no-features"], tmp_path / "out2.txt")
+        assert "WORKBENCH_MAX_DECOMPRESSED_MIB must be a positive number" in output
+        assert "Traceback" not in output
+    finally:
+        del os.environ["WORKBENCH_MAX_DECOMPRESSED_MIB"]

@@ -66,7 +66,7 @@ def test_the_ceiling_holds_when_nothing_is_declared(name: str) -> None:
 def test_a_declared_size_above_the_ceiling_is_refused_before_decompressing(codec: str) -> None:
     data = ENCODED[codec]
     with pytest.raises(BagError, match=r"declares 400\.0 MiB uncompressed, more than the 256\.0 MiB limit "
-                                       r"\(workbench\.io\.compression\.MAX_DECOMPRESSED_BYTES\)"):
+                                       r"\(raise it with WORKBENCH_MAX_DECOMPRESSED_MIB"):
         decompress(codec, data, 400 * MB)
     assert decompress_partial(codec, data, 400 * MB) == b""
 

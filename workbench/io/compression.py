@@ -13,15 +13,17 @@ size (a declared size is not trusted for that) and grow as real output arrives.
 from __future__ import annotations
 
 import bz2
+import os
 from collections.abc import Callable
 from typing import TypeAlias
 
 import lz4.frame
 import zstandard
 
-from workbench.core.errors import BagError
+from workbench.core.errors import BagError, UsageError
 
-__all__ = ["MAX_DECOMPRESSED_BYTES", "ZSTD_MAGIC", "decompress", "decompress_partial", "zstd_decompress"]
+__all__ = ["LIMIT_ENV", "MAX_DECOMPRESSED_BYTES", "ZSTD_MAGIC", "decompress", "decompress_partial",
+           "default_limit", "zstd_decompress"]
 
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 
@@ -51,12 +53,30 @@ def _mib(n: int) -> str:
     return f"{n / (1 << 20):.1f} MiB" if n >= 1 << 20 else f"{n} bytes"
 
 
-_WHERE = "workbench.io.compression.MAX_DECOMPRESSED_BYTES"
+LIMIT_ENV = "WORKBENCH_MAX_DECOMPRESSED_MIB"
+"""Environment variable that sets the ceiling in MiB for a whole command (worker processes included)."""
+
+_WHERE = f"raise it with {LIMIT_ENV}=N (MiB)"
+
+
+def default_limit() -> int:
+    """The ceiling in force: ``$WORKBENCH_MAX_DECOMPRESSED_MIB`` MiB when set, else
+    :data:`MAX_DECOMPRESSED_BYTES` (read at every call, so a test or a caller may change either)."""
+    text = os.environ.get(LIMIT_ENV, "").strip()
+    if not text:
+        return MAX_DECOMPRESSED_BYTES
+    try:
+        mib = float(text)
+    except ValueError:
+        mib = -1.0
+    if not mib > 0:
+        raise UsageError(f"{LIMIT_ENV} must be a positive number of MiB; got {text!r}")
+    return int(mib * (1 << 20))
 
 
 def _bound(codec: str, size: int, limit: int | None) -> int:
     """The output bound: ``size`` when declared (> 0), else the ceiling; BagError when size > ceiling."""
-    ceiling = MAX_DECOMPRESSED_BYTES if limit is None else limit
+    ceiling = default_limit() if limit is None else limit
     if size > ceiling:
         msg = (f"{codec} data declares {_mib(size)} uncompressed, more than the {_mib(ceiling)} limit "
                f"({_WHERE})")
