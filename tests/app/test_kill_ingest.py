@@ -51,7 +51,7 @@ def _processes_with(token: str) -> list[int]:
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
     bags = tmp_path_factory.mktemp("bags")
-    simulate(3, bags, "ros2-mcap", 7, SimConfig(), 2)
+    simulate(2, bags, "ros2-mcap", 7, SimConfig(), 2)
     return bags
 
 
