@@ -17,8 +17,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
 
+# Two pytest workers (this machine class has 2 cores); a test file stays in one worker, so its
+# module fixtures are made once.
 test: lint
-	$(VENV)/bin/pytest
+	$(VENV)/bin/pytest -n 2 --dist loadfile
 
 # The newest releases pyproject.toml allows, in a throwaway venv (not CI: needs the registry's newest state).
 test-latest: $(STAMP)

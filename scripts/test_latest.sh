@@ -19,4 +19,4 @@ export NUMBA_CACHE_DIR="$venv/numba-cache" WORKBENCH_TEST_LATEST=1
 "$venv/bin/ruff" check workbench tests bench scripts
 "$venv/bin/mypy"
 "$venv/bin/lint-imports"
-"$venv/bin/python" -m pytest "$@"
+"$venv/bin/python" -m pytest -n 2 --dist loadfile "$@"
