@@ -32,9 +32,11 @@ from workbench.analysis.estimators import (
 from workbench.analysis.evaluate import (
     CvResult,
     Evaluation,
+    SplitPrediction,
     SplitResult,
     evaluate_split,
     fit_and_evaluate,
+    predict_split,
     score,
 )
 from workbench.analysis.labels import (
@@ -85,6 +87,7 @@ __all__ = [
     "PushabilityModel",
     "RunLabel",
     "SplitKind",
+    "SplitPrediction",
     "SplitResult",
     "build_dataset",
     "check_features",
@@ -106,6 +109,7 @@ __all__ = [
     "p_pushable",
     "predict_frames",
     "predict_normal",
+    "predict_split",
     "read_labels_view",
     "regression_metrics",
     "resolve_features_hash",

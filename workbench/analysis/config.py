@@ -59,6 +59,10 @@ class DatasetConfig:
     push: PushConfig = field(default_factory=PushConfig)
 
 
+ESTIMATOR_NAMES: Final = ("censored_bayes", "bayesian_ridge", "gaussian_process")
+"""The estimators ``model.estimator`` may name (each built by :data:`workbench.analysis.ESTIMATORS`,
+which holds exactly these)."""
+
 _MODEL_CONSTRAINTS: dict[str, Interval | OneOf] = {
     "split": OneOf(("run", "random")),
     "target": OneOf(("f_max_n", "f_max_raw_n")),
@@ -108,10 +112,8 @@ class FitConfig:
                               f"{', '.join(FEATURE_COLUMNS)})")
         if len(set(self.features)) != len(self.features):
             raise ConfigError(f"'model.features' names a feature twice: {list(self.features)!r}")
-        from workbench.analysis.estimators import ESTIMATORS  # here: estimators imports this module
-
-        if self.estimator not in ESTIMATORS:
-            raise ConfigError(f"'model.estimator' must be one of {', '.join(map(repr, ESTIMATORS))}; got "
-                              f"{self.estimator!r}")
+        if self.estimator not in ESTIMATOR_NAMES:
+            raise ConfigError(f"'model.estimator' must be one of {', '.join(map(repr, ESTIMATOR_NAMES))}; "
+                              f"got {self.estimator!r}")
         if self.cv_folds == 1:
             raise ConfigError("'model.cv_folds' must be 0 (off) or at least 2; got 1")

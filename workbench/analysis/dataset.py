@@ -13,11 +13,8 @@ out too, with their reasons in :attr:`Dataset.skipped`.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +28,7 @@ from workbench.analysis.config import FEATURE_COLUMNS, DatasetConfig
 from workbench.analysis.labels import labels_table, resolve_labels
 from workbench.core.config import config_hash
 from workbench.core.errors import AnalysisError
-from workbench.store import Store
+from workbench.store import Store, atomic_path, sql_list, sql_string
 
 if TYPE_CHECKING:
     import duckdb
@@ -74,10 +71,6 @@ class Dataset:
     @property
     def n_runs(self) -> int:
         return len(self.run_ids)
-
-
-def _sql(text: str) -> str:
-    return "'" + text.replace("'", "''") + "'"
 
 
 def read_labels_view(con: duckdb.DuckDBPyConnection) -> pa.Table | None:
@@ -156,8 +149,9 @@ def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: 
         stats = con.execute(
             "SELECT l.run_id, l.valid, "
             "(SELECT count(*) FROM obstacles o WHERE o.run_id = l.run_id AND o.is_target AND "
-            f"o.config_hash = {_sql(features_hash)}) AS n_target, "
-            f"(SELECT count(*) FROM ({_events_sql(push_hash)}) e WHERE e.run_id = l.run_id) AS n_events "
+            f"o.config_hash = {sql_string(features_hash)}) AS n_target, "
+            f"(SELECT count(*) FROM ({_events_sql(push_hash)}) e WHERE e.run_id = l.run_id) "
+            "AS n_events "
             "FROM run_labels l ORDER BY l.run_id").fetchall()
     except duckdb.Error as err:
         raise AnalysisError(f"cannot build the dataset from the store at {store.root} ({err})") from err
@@ -188,7 +182,7 @@ def build_dataset(store: Store, config: DatasetConfig | None = None, *, labels: 
 def _events_sql(push_hash: str) -> str:
     """Push events of the config inside each run's labelled window (when it has one)."""
     return ("SELECT e.* FROM push_events e JOIN run_labels l USING (run_id) "
-            f"WHERE e.config_hash = {_sql(push_hash)} "
+            f"WHERE e.config_hash = {sql_string(push_hash)} "
             "AND (l.window_start_ns IS NULL OR e.peak_ns >= l.window_start_ns) "
             "AND (l.window_end_ns IS NULL OR e.peak_ns <= l.window_end_ns)")
 
@@ -207,13 +201,13 @@ def _join(con: duckdb.DuckDBPyConnection, features_hash: str, push_hash: str) ->
         ),
         tgt AS (
             SELECT *, row_number() OVER (PARTITION BY run_id, topic, frame_index ORDER BY obstacle) AS k
-            FROM obstacles WHERE config_hash = {_sql(features_hash)} AND is_target
+            FROM obstacles WHERE config_hash = {sql_string(features_hash)} AND is_target
         )
         SELECT o.run_id, o.topic, o.frame_index, o.stamp_ns, o.obstacle, {feats}, o.vpp_class,
                l.terrain, l.rock, l.valid, coalesce(l.outcome, a.outcome_guess) AS outcome,
                CASE WHEN l.outcome IS NOT NULL THEN l.outcome_source ELSE 'push_guess' END AS outcome_source,
                l.label_source, a.f_max_n, a.f_max_raw_n, a.n_events,
-               {_sql(features_hash)} AS features_hash, {_sql(push_hash)} AS push_hash
+               {sql_string(features_hash)} AS features_hash, {sql_string(push_hash)} AS push_hash
         FROM tgt o JOIN agg a USING (run_id) JOIN run_labels l USING (run_id)
         WHERE o.k = 1 AND l.valid
         ORDER BY o.run_id, o.topic, o.frame_index
@@ -226,11 +220,12 @@ def frames_for_prediction(store: Store, run_ids: Sequence[str], features_hash: s
     dataset's key and feature columns plus ``vpp_class``, without labels."""
     if not run_ids:
         return pa.table({})
-    ids = ", ".join(_sql(r) for r in run_ids)
+    ids = sql_list(run_ids)
     feats = ", ".join(FEATURE_COLUMNS)
     sql = (f"SELECT run_id, topic, frame_index, stamp_ns, obstacle, {feats}, vpp_class FROM ("
            "SELECT *, row_number() OVER (PARTITION BY run_id, topic, frame_index ORDER BY obstacle) AS k "
-           f"FROM obstacles WHERE config_hash = {_sql(features_hash)} AND is_target AND run_id IN ({ids})) "
+           f"FROM obstacles WHERE config_hash = {sql_string(features_hash)} AND is_target "
+           f"AND run_id IN ({ids})) "
            "WHERE k = 1 ORDER BY run_id, topic, frame_index")
     return store.query(sql)
 
@@ -245,22 +240,16 @@ def export_dataset(table: pa.Table, fmt: DatasetFormat, out: Path) -> int:
         raise AnalysisError(f"unknown dataset format {fmt!r} (formats: parquet, csv, json)")
     if not out.parent.is_dir():
         raise AnalysisError(f"cannot write the dataset to {out}: directory {out.parent} does not exist")
-    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-    os.close(fd)
-    tmp = Path(tmp_name)
     try:
-        if fmt == "parquet":
-            pq.write_table(table, tmp, compression="zstd")
-        elif fmt == "csv":
-            pcsv.write_csv(table, tmp)
-        else:
-            rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
-                    for r in table.to_pylist()]
-            tmp.write_text(json.dumps(rows), encoding="utf-8")
-        tmp.replace(out)
+        with atomic_path(out) as tmp:
+            if fmt == "parquet":
+                pq.write_table(table, tmp, compression="zstd")
+            elif fmt == "csv":
+                pcsv.write_csv(table, tmp)
+            else:
+                rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                         for k, v in r.items()} for r in table.to_pylist()]
+                tmp.write_text(json.dumps(rows), encoding="utf-8")
     except OSError as err:
         raise AnalysisError(f"cannot write the dataset to {out} ({err.strerror})") from err
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
     return int(table.num_rows)

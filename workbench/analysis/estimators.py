@@ -19,7 +19,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from workbench.analysis.config import FitConfig
+from workbench.analysis.config import ESTIMATOR_NAMES, FitConfig
 from workbench.core.errors import AnalysisError
 
 __all__ = ["ESTIMATORS", "VIF_COLLINEAR", "Coefficient", "EstimatorSpec", "coefficients", "fit_estimator",
@@ -85,7 +85,10 @@ ESTIMATORS: Final[Mapping[str, EstimatorSpec]] = {
         "gaussian_process", "StandardScaler + GaussianProcessRegressor (constant * RBF + white noise)",
         _gaussian_process, False, lambda cfg: cfg.max_gp_samples),
 }
-"""Every estimator by name."""
+"""Every estimator by name (the names :data:`~workbench.analysis.config.ESTIMATOR_NAMES` declares)."""
+
+if tuple(ESTIMATORS) != ESTIMATOR_NAMES:  # pragma: no cover - a programming error, caught at import
+    raise AssertionError(f"ESTIMATORS {tuple(ESTIMATORS)} differ from ESTIMATOR_NAMES {ESTIMATOR_NAMES}")
 
 
 def _spec(name: str) -> EstimatorSpec:

@@ -30,7 +30,8 @@ from workbench.analysis.metrics import decision_metrics, p_pushable, regression_
 from workbench.analysis.splits import grouped_folds, split_indices
 from workbench.core.errors import AnalysisError
 
-__all__ = ["CvResult", "Evaluation", "SplitResult", "evaluate_split", "fit_and_evaluate", "score"]
+__all__ = ["CvResult", "Evaluation", "SplitPrediction", "SplitResult", "evaluate_split", "fit_and_evaluate",
+           "predict_split", "score"]
 
 FloatArray = npt.NDArray[np.float64]
 _HEADLINE = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "precision", "recall", "f1")
@@ -143,12 +144,38 @@ def _clean_tree(v: Any) -> Any:
 def evaluate_split(kind: SplitKind, data: Matrices, config: FitConfig) -> SplitResult:
     """Fit on the training side of split ``kind`` and score the test side."""
     train, test = split_indices(kind, data.groups, config.test_size, config.seed)
-    model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
-    mean, std = predict_normal(model, data.x[test])
+    p = predict_split(data, config, train, test)
     g_train, g_test = set(np.unique(data.groups[train]).tolist()), set(np.unique(data.groups[test]).tolist())
     return SplitResult(kind, int(train.size), int(test.size), len(g_train), len(g_test),
-                       len(g_train & g_test), score(data.y[test], mean, std, config,
-                                                    _rows(data.censored, test)))
+                       len(g_train & g_test), score(p.y, p.mean, p.std, config, _rows(data.censored, test)))
+
+
+@dataclass(frozen=True)
+class SplitPrediction:
+    """The test side of one split predicted by the estimator fitted on its training side.
+
+    ``train`` / ``test``: row indices into the :class:`~workbench.analysis.Matrices` rows; for the
+    ``test`` rows, in that order: the target ``y`` (N), ``censored`` (True: ``y`` is a lower bound;
+    all False when the data has no outcome) and the predictive ``mean`` and ``std`` (N)."""
+
+    train: npt.NDArray[np.intp]
+    test: npt.NDArray[np.intp]
+    y: FloatArray
+    censored: npt.NDArray[np.bool_]
+    mean: FloatArray
+    std: FloatArray
+
+
+def predict_split(data: Matrices, config: FitConfig, train: npt.NDArray[np.intp],
+                  test: npt.NDArray[np.intp]) -> SplitPrediction:
+    """Fit on rows ``train`` of ``data`` and predict rows ``test``: the fit and the predictions
+    :func:`evaluate_split` scores, for ``(train, test)`` from
+    :func:`~workbench.analysis.split_indices`."""
+    model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
+    mean, std = predict_normal(model, data.x[test])
+    held = _rows(data.censored, test)
+    held = np.zeros(test.size, dtype=bool) if held is None else held
+    return SplitPrediction(train, test, data.y[test], held, mean, std)
 
 
 def _cv(data: Matrices, config: FitConfig) -> CvResult | None:
@@ -156,9 +183,8 @@ def _cv(data: Matrices, config: FitConfig) -> CvResult | None:
         return None
     folds = []
     for train, test in grouped_folds(data.groups, config.cv_folds, config.seed):
-        model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
-        mean, std = predict_normal(model, data.x[test])
-        folds.append(score(data.y[test], mean, std, config, _rows(data.censored, test)))
+        p = predict_split(data, config, train, test)
+        folds.append(score(p.y, p.mean, p.std, config, _rows(data.censored, test)))
     keys = [k for k in folds[0] if k not in ("n", "n_censored")]
     mean_m = {k: float(np.nanmean([f[k] for f in folds])) if _any_finite(folds, k) else math.nan
               for k in keys}

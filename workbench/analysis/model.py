@@ -14,13 +14,10 @@ hash is checked against the data at prediction time.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import math
-import os
 import pickle
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,7 +30,7 @@ from workbench.analysis.dataset import DATASET_VERSION
 from workbench.analysis.estimators import predict_normal
 from workbench.analysis.matrix import FloatArray
 from workbench.core.errors import AnalysisError
-from workbench.store import TABLES
+from workbench.store import TABLES, write_bytes_atomic
 
 __all__ = ["FEATURE_VERSION", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "PushabilityModel", "check_features",
            "load_model", "save_model"]
@@ -135,19 +132,10 @@ def _replace_id(model: PushabilityModel, model_id: str) -> PushabilityModel:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-")
-    tmp = Path(tmp_name)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(path)
+        write_bytes_atomic(path, data)
     except OSError as err:
         raise AnalysisError(f"cannot write {path} ({err.strerror})") from err
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
 
 
 def load_model(path: Path) -> PushabilityModel:

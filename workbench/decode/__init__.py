@@ -15,12 +15,23 @@ from workbench.decode.pointcloud2 import (
 )
 from workbench.decode.pose import decode_pose, pose_from_ros
 from workbench.decode.records import PointCloud, Pose, TimeSource, Transform, Wrench
-from workbench.decode.registry import DECODED_TYPES, DECODERS, Decoded, Decoder, decoder_for
-from workbench.decode.stamp import resolve_stamp, stamp_to_ns
+from workbench.decode.registry import (
+    DECODED_TYPES,
+    DECODERS,
+    KINDS,
+    Decoded,
+    Decoder,
+    MessageKind,
+    RecordKind,
+    decoder_for,
+    message_kind,
+)
+from workbench.decode.stamp import TimeSourceChoice, choose_stamp, choose_stamps, resolve_stamp, stamp_to_ns
 from workbench.decode.tf import (
     TransformBuffer,
     decode_tf,
     invert_transform,
+    matrix_to_quaternion,
     quaternion_to_matrix,
     slerp,
     transform_to_matrix,
@@ -39,19 +50,25 @@ __all__ = [
     "DECODED_TYPES",
     "DECODERS",
     "DEFAULT_STORES",
+    "KINDS",
     "POINTFIELD_DTYPES",
     "WRENCH_STAMPED",
     "Decoded",
     "Decoder",
+    "MessageKind",
     "MessageTypes",
     "PointCloud",
     "PointFieldSpec",
     "Pose",
+    "RecordKind",
     "TimeSource",
+    "TimeSourceChoice",
     "Transform",
     "TransformBuffer",
     "Wrench",
     "WrenchBatch",
+    "choose_stamp",
+    "choose_stamps",
     "decode_pointcloud2",
     "decode_pose",
     "decode_tf",
@@ -60,6 +77,8 @@ __all__ = [
     "decoder_for",
     "implausible_wrench",
     "invert_transform",
+    "matrix_to_quaternion",
+    "message_kind",
     "normalize_msgtype",
     "pointcloud_from_buffer",
     "pointcloud_from_ros",

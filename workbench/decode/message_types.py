@@ -180,10 +180,6 @@ class MessageTypes:
             self.add(connection)
         return connection.id in self._entries
 
-    def typestore_for(self, connection: Connection) -> Typestore:
-        """The rosbags typestore that decodes ``connection`` (DecodeError when undecodable)."""
-        return self._entry(connection).store
-
     def has_layout(self, connection: Connection, msgtype: str) -> bool:
         """Whether ``connection`` carries ``msgtype`` with exactly the default store's field layout.
 

@@ -26,6 +26,7 @@ __all__ = [
     "TransformBuffer",
     "decode_tf",
     "invert_transform",
+    "matrix_to_quaternion",
     "quaternion_to_matrix",
     "slerp",
     "transform_to_matrix",
@@ -84,12 +85,15 @@ def _unit_quaternions(q: npt.ArrayLike) -> FloatArray:
     return out
 
 
-def quaternion_to_matrix(q_xyzw: npt.ArrayLike) -> FloatArray:
+def quaternion_to_matrix(q_xyzw: npt.ArrayLike, *, normalised: bool = False) -> FloatArray:
     """Rotation matrices from quaternions ``(x, y, z, w)``: shape (..., 4) -> (..., 3, 3).
 
-    Quaternions are normalised first; a zero or non-finite quaternion raises DecodeError.
+    The one quaternion-to-rotation of the workbench. Quaternions are normalised first (a zero or
+    non-finite one raises DecodeError) unless the caller says they are ``normalised`` already: the
+    twin normalises MuJoCo's ``(w, x, y, z)`` in that order, and a norm's last bit depends on the
+    order of its terms (the simulator's bags must stay the same bytes).
     """
-    q = _unit_quaternions(q_xyzw)
+    q = np.asarray(q_xyzw, dtype=np.float64) if normalised else _unit_quaternions(q_xyzw)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty((*q.shape[:-1], 3, 3), dtype=np.float64)
     out[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -102,6 +106,38 @@ def quaternion_to_matrix(q_xyzw: npt.ArrayLike) -> FloatArray:
     out[..., 2, 1] = 2 * (y * z + x * w)
     out[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return out
+
+
+def matrix_to_quaternion(rotation: npt.ArrayLike) -> FloatArray:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix (3, 3), with ``w >= 0`` (q and -q are
+    the same rotation; this picks one).
+
+    The inverse of :func:`quaternion_to_matrix` up to that sign. Shepperd's method: the largest of
+    the trace and the diagonal picks the formula, so no branch divides by a small number.
+    """
+    r = np.asarray(rotation, dtype=np.float64)
+    if r.shape != (3, 3):
+        raise DecodeError(f"a rotation matrix must have shape (3, 3); got {r.shape}")
+    tr = r[0, 0] + r[1, 1] + r[2, 2]
+    # Worked out (and normalised) in the order (w, x, y, z): the simulator's bags were made so and
+    # must stay the same bytes, and a norm's last bit depends on the order of its terms.
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        wxyz = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        wxyz = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
+    elif r[1, 1] > r[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        wxyz = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        wxyz = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
+    q = np.asarray(wxyz, dtype=np.float64)
+    q /= np.linalg.norm(q)
+    if q[0] < 0:
+        q = -q
+    return np.asarray(q[[1, 2, 3, 0]], dtype=np.float64)
 
 
 def transform_to_matrix(translation_m: npt.ArrayLike, rotation_xyzw: npt.ArrayLike) -> FloatArray:

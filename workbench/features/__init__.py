@@ -37,6 +37,7 @@ from workbench.features.pointcloud import (
     crop_points,
     rigid_parts,
     rigid_transform,
+    viewing_copy,
     voxel_downsample,
 )
 from workbench.features.push import (
@@ -105,6 +106,7 @@ __all__ = [
     "smallest_eigenvectors",
     "surface_normal_angles",
     "surface_points",
+    "viewing_copy",
     "voxel_downsample",
     "vpp_class",
     "vpp_score",

@@ -12,7 +12,8 @@ import numpy.typing as npt
 
 from workbench.core.errors import FeatureError
 
-__all__ = ["VoxelGrid", "as_points", "crop_points", "rigid_parts", "rigid_transform", "voxel_downsample"]
+__all__ = ["VoxelGrid", "as_points", "crop_points", "rigid_parts", "rigid_transform", "viewing_copy",
+           "voxel_downsample"]
 
 FloatArray = npt.NDArray[np.floating]
 
@@ -127,3 +128,15 @@ def _sparse_voxels(pts: npt.NDArray[np.float64], voxel_m: float) -> tuple[
     m = len(ijk)
     sums = np.stack([np.bincount(inverse, weights=pts[:, a], minlength=m) for a in range(3)], axis=1)
     return sums / counts[:, None], counts.astype(np.int64), ijk, inverse.astype(np.int64)
+
+
+def viewing_copy(xyz: npt.NDArray[np.float32], max_points: int, voxel_m: float) -> npt.NDArray[np.float32]:
+    """The cheap copy of a cloud (N, 3) that the store keeps for viewing: thinned to at most
+    ``max_points`` points by an even stride, then (``voxel_m > 0``) merged per voxel of that side
+    (m). Returns a new float32 (M, 3) array; ``xyz`` must be finite."""
+    sample = xyz
+    if sample.shape[0] > max_points:
+        sample = sample[:: -(-sample.shape[0] // max_points)]
+    if voxel_m > 0:
+        return voxel_downsample(sample, voxel_m).centroids.astype(np.float32)
+    return np.array(sample, dtype=np.float32, copy=True)

@@ -18,7 +18,14 @@ the current labels are the ``labels`` view of every DuckDB connection::
     store.query("SELECT run_id, terrain, valid FROM labels")
 """
 
-from workbench.store.atomic import write_json_atomic
+from workbench.store.atomic import (
+    atomic_path,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_parquet_atomic,
+    write_pickle_atomic,
+    write_text_atomic,
+)
 from workbench.store.batch import ColumnData, TableData
 from workbench.store.check import Problem, StoreCheck, set_aside, verify_store
 from workbench.store.inputs import InputKey
@@ -46,7 +53,7 @@ from workbench.store.schemas import (
     write_schema_files,
 )
 from workbench.store.store import ExportFormat, Store
-from workbench.store.views import QueryRefusedError, check_read_only
+from workbench.store.views import QueryRefusedError, check_read_only, sql_list, sql_string
 from workbench.store.writer import RunWriter
 
 __all__ = [
@@ -74,12 +81,19 @@ __all__ = [
     "TableData",
     "TableSchema",
     "WriteResult",
+    "atomic_path",
     "check_read_only",
     "label_view_schema",
     "labels_document",
     "set_aside",
+    "sql_list",
+    "sql_string",
     "tables_in_scope",
     "verify_store",
+    "write_bytes_atomic",
     "write_json_atomic",
+    "write_parquet_atomic",
+    "write_pickle_atomic",
     "write_schema_files",
+    "write_text_atomic",
 ]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import tempfile
@@ -17,7 +16,7 @@ import pyarrow.parquet as pq
 
 from workbench.core.errors import StoreError
 from workbench.store import layout
-from workbench.store.atomic import fsync_dir, remove_tree, write_json_atomic
+from workbench.store.atomic import atomic_path, fsync_dir, remove_tree, write_json_atomic
 from workbench.store.inputs import InputCache, InputKey
 from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
@@ -353,22 +352,16 @@ class Store:
             raise StoreError(f"cannot export to {out}: directory {out.parent} does not exist")
         if fmt not in ("parquet", "csv", "json"):
             raise StoreError(f"unknown export format {fmt!r} (formats: parquet, csv, json)")
-        fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-        os.close(fd)
-        tmp = Path(tmp_name)
         try:
-            if fmt == "parquet":
-                pq.write_table(data, tmp, compression="zstd")
-            elif fmt == "csv":
-                pcsv.write_csv(_csv_ready(data), tmp)
-            else:
-                _write_json(data, tmp)
-            tmp.replace(out)
+            with atomic_path(out) as tmp:
+                if fmt == "parquet":
+                    pq.write_table(data, tmp, compression="zstd")
+                elif fmt == "csv":
+                    pcsv.write_csv(_csv_ready(data), tmp)
+                else:
+                    _write_json(data, tmp)
         except OSError as err:
             raise StoreError(f"cannot export to {out} ({err.strerror})") from err
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
         return int(data.num_rows)
 
     # -- writing ---------------------------------------------------------------------------------

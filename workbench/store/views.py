@@ -4,6 +4,7 @@ and the read-only lockdown of a connection that runs other people's SQL over the
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -24,6 +25,7 @@ __all__ = [
     "duckdb_type",
     "lock_down",
     "register_labels",
+    "sql_list",
     "sql_string",
 ]
 
@@ -52,8 +54,15 @@ def duckdb_type(kind: pa.DataType) -> str:
 
 
 def sql_string(text: str) -> str:
-    """``text`` as a SQL string literal."""
+    """``text`` as a SQL string literal: the one way a value (a run id, a config hash, a path) is put
+    into the store's SQL."""
     return "'" + text.replace("'", "''") + "'"
+
+
+def sql_list(values: Iterable[str]) -> str:
+    """``values`` as the inside of a SQL ``IN (...)`` list of string literals (``NULL`` when empty,
+    so that ``x IN (NULL)`` matches nothing)."""
+    return ", ".join(sql_string(v) for v in values) or "NULL"
 
 
 def _ident(name: str) -> str:

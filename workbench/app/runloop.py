@@ -1,0 +1,127 @@
+"""The one loop that runs a use case over many items (bags, runs), in this process or a process pool.
+
+Ingest, ``workbench features``, push detection and replay all go through :func:`run_each`: results
+come back in item order, ``on_result`` hears each as it is ready, and a failure of one item is that
+item's result (``on_fault``) while the others go on. Pool workers die with the process that started
+them (:func:`die_with_parent`), so a killed command leaves no orphans behind.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Literal, TypeVar
+
+from workbench.app.faults import RUN_FAULTS
+
+__all__ = ["WORKER_FAULTS", "die_with_parent", "run_each"]
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+WORKER_FAULTS: tuple[type[Exception], ...] = (*RUN_FAULTS, BrokenProcessPool)
+"""What one item's work may raise and still be only that item's failure (a worker that died breaks
+the pool: the items it had are failed, not the command)."""
+
+StartMethod = Literal["fork", "spawn", "forkserver"]
+
+
+def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
+             on_result: Callable[[R], None] | None = None,
+             on_fault: Callable[[T, BaseException], R] | None = None,
+             in_process: Callable[[T], R] | None = None,
+             start_method: StartMethod | None = None) -> list[R]:
+    """``work(item)`` for every item, in ``jobs`` worker processes when ``jobs > 1`` and there is
+    more than one item, else here (``in_process`` replaces ``work`` then, e.g. to use threads that
+    a pool worker must not start).
+
+    Results are in item order; ``on_result`` sees each as it is ready (in order). With ``on_fault``
+    an error of :data:`WORKER_FAULTS` becomes ``on_fault(item, err)``; without, it propagates.
+    ``work`` must be picklable for a pool (a module-level function or a ``functools.partial`` of
+    one); ``start_method`` picks the pool's (``spawn`` for libraries that do not survive a fork).
+    """
+    results: list[R] = []
+
+    def settle(item: T, get: Callable[[], R]) -> None:
+        if on_fault is None:
+            res = get()
+        else:
+            try:
+                res = get()
+            except WORKER_FAULTS as err:
+                res = on_fault(item, err)
+        results.append(res)
+        if on_result is not None:
+            on_result(res)
+
+    if jobs <= 1 or len(items) <= 1:
+        here = in_process or work
+        for item in items:
+            settle(item, lambda item=item: here(item))  # type: ignore[misc]
+        return results
+    context = multiprocessing.get_context(start_method) if start_method else None
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent,
+                             initargs=(os.getpid(),)) as pool:
+        futures = [pool.submit(work, item) for item in items]
+        for item, fut in zip(items, futures, strict=True):
+            settle(item, fut.result)
+    return results
+
+
+# -- worker processes ---------------------------------------------------------------------------
+
+_PR_SET_PDEATHSIG = 1
+_WATCH_S = 0.5
+"""How often a worker checks that the command that started it is still alive."""
+
+
+def die_with_parent(main_pid: int) -> None:
+    """Make a pool worker die with the process that started it, whatever the start method.
+
+    A SIGKILLed parent runs no cleanup, and pool workers would live on, reparented to init: on
+    Linux the kernel sends SIGKILL to the worker when its parent dies (``PR_SET_PDEATHSIG``); a
+    watchdog thread covers the rest (other systems, and the forkserver method, whose workers are
+    children of the fork server rather than of the command). A worker whose parent is already gone
+    when it starts exits at once. Killing a worker mid-run is safe: runs are committed atomically.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watchdog alone
+            pass
+    if not _alive(main_pid, parent):  # the parent died before the death signal was armed
+        os._exit(1)
+    watchdog = threading.Thread(target=_watch, args=(main_pid, parent), name="worker-watchdog",
+                                daemon=True)
+    watchdog.start()
+
+
+def _watch(main_pid: int, parent: int) -> None:
+    while _alive(main_pid, parent):
+        time.sleep(_WATCH_S)
+    os._exit(1)
+
+
+def _alive(main_pid: int, parent: int) -> bool:
+    """Whether this worker's parent and the command's process (``main_pid``) are both still there."""
+    if os.getppid() != parent:
+        return False
+    if main_pid == parent:
+        return True
+    try:
+        os.kill(main_pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - the pid exists (reused by another user)
+        return True
+    return True
