@@ -102,14 +102,14 @@ def test_time_source_falls_back_to_log_time_when_header_stamps_are_zero(tmp_path
 def test_the_stored_tables_do_not_depend_on_when_the_viewing_copy_is_flushed(
     tmp_path: Path, fmt: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import workbench.app.ingest as ingest_module
+    import workbench.app.runsink as runsink_module
 
     bag = write_bag(tmp_path / bag_name(fmt), fmt, make_clouds(6, 400, seed=5, nan_every=7),
                     make_wrenches(90, seed=5))
     # The 40th wrench sample (before the second frame) opens the run; frames go out in batches too.
     config = IngestConfig(batch_rows=40)
     ingest([bag], tmp_path / "whole", config)
-    monkeypatch.setattr(ingest_module, "_CLOUD_FLUSH_POINTS", 1)  # every frame, once the run id is known
+    monkeypatch.setattr(runsink_module, "_CLOUD_FLUSH_POINTS", 1)  # every frame, once the run id is known
     ingest([bag], tmp_path / "eager", config)
     whole, eager = Store.open(tmp_path / "whole"), Store.open(tmp_path / "eager")
     for table in ("frames", "clouds", "wrench", "topics"):

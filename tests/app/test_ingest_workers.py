@@ -123,11 +123,11 @@ def test_a_killed_jobs_2_ingest_leaves_no_process_behind(tmp_path: Path) -> None
 _POOL_SCRIPT = """
 import multiprocessing, os, sys, time
 from concurrent.futures import ProcessPoolExecutor
-from workbench.app.ingest import _worker_init
+from workbench.app.runloop import die_with_parent
 
 if __name__ == "__main__":
     ctx = multiprocessing.get_context(sys.argv[1])
-    pool = ProcessPoolExecutor(2, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(2, mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),))
     pids = set()
     while len(pids) < 2:  # a worker that ran a task has run its initializer
         pids.update(f.result() for f in [pool.submit(os.getpid) for _ in range(8)])

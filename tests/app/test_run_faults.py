@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from factories import make_clouds, write_bag
 from pushdata import linear_campaign, store_campaign
 
+import workbench.app.frames as frames
 import workbench.app.model as app_model
-import workbench.app.perception as perception
 import workbench.app.push as app_push
 import workbench.app.replay as app_replay
 import workbench.app.report as app_report
@@ -170,14 +170,14 @@ def bag_store(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]
 
 
 def _fail_kernel_on(monkeypatch: pytest.MonkeyPatch, n_points: int) -> None:
-    real = perception.compute_frame_features
+    real = frames.compute_frame_features
 
     def kernel(xyz: np.ndarray, *args: Any, **kwargs: Any) -> Any:
         if len(xyz) == n_points:
             raise np.linalg.LinAlgError("Singular matrix")
         return real(xyz, *args, **kwargs)
 
-    monkeypatch.setattr(perception, "compute_frame_features", kernel)
+    monkeypatch.setattr(frames, "compute_frame_features", kernel)  # the frame source's kernel call
 
 
 def test_a_feature_kernel_failing_on_one_run_fails_that_run_only(bag_store, monkeypatch) -> None:

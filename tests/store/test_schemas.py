@@ -29,6 +29,7 @@ CONTRACT = {
     "poses": "run_id topic stamp_ns frame_id px py pz qx qy qz qw",
     "obstacles": "run_id stamp_ns frame_index topic obstacle is_target cx cy cz dx dy dz volume_m3 shape_rms "
                  "shape_score n_points n_surface nx ny nz theta_rad slope_rad g vpp_class config_hash",
+    "target_points": "run_id stamp_ns frame_index topic obstacle x y z label config_hash",
     "push_events": "run_id topic event onset_ns trigger_ns peak_ns end_ns f_max_n f_max_raw_n plateau_n",
     "predictions": "run_id stamp_ns frame_index topic obstacle f_pred_n f_std_n p_pushable delta_n vpp_class "
                    "decision",
@@ -36,7 +37,7 @@ CONTRACT = {
                "peak_error_n plateau_error_n lag_s moved_log moved_sim",
     "replay_traces": "run_id params_hash stamp_ns f_log_n f_sim_n fn_log_n fn_sim_n",
 }
-FEATURE_TABLES = {"obstacles", "push_events", "predictions", "replays", "replay_traces"}
+FEATURE_TABLES = {"obstacles", "target_points", "push_events", "predictions", "replays", "replay_traces"}
 
 
 def test_the_committed_schema_files_are_generated_from_the_code(tmp_path):

@@ -11,6 +11,7 @@ gets a ``failed`` result naming the reason, nothing is stored for it, and the ot
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +21,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
+from workbench.app.faults import SkippedRun, fault_reason, skipped_from
 from workbench.app.provenance import package_versions
+from workbench.app.runloop import run_each
 from workbench.core import config_hash, config_to_dict, load_config
 from workbench.features.push import PushConfig, PushDetection, detect_pushes
 from workbench.store import Store
@@ -104,17 +106,13 @@ def compute_push_events(store_root: Path, config: PushConfig | None = None,
     for run_id in ids:
         if not store.has_run(run_id):
             store.table("runs", [run_id])  # raises the store's "no run" error
-    results: list[PushRunResult] = []
-    for run_id in ids:
-        try:
-            res = _one(store, run_id, cfg, key, force)
-        except RUN_FAULTS as err:
-            why = fault_reason(err)
-            res = PushRunResult(run_id, "failed", 0, None, (f"push detection failed: {why}",), key, why)
-        results.append(res)
-        if on_result is not None:
-            on_result(res)
-    return results
+
+    def failed(run_id: str, err: BaseException) -> PushRunResult:
+        why = fault_reason(err)
+        return PushRunResult(run_id, "failed", 0, None, (f"push detection failed: {why}",), key, why)
+
+    work = functools.partial(_one, store, cfg=cfg, key=key, force=force)
+    return run_each(ids, work, on_result=on_result, on_fault=failed)
 
 
 def skipped_pushes(results: Sequence[PushRunResult]) -> tuple[SkippedRun, ...]:

@@ -10,6 +10,8 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
+from workbench.core import DecodeError
+from workbench.decode import transform_to_matrix
 from workbench.features import rigid_transform
 
 __all__ = ["CLASS_GROUND", "CLASS_OBSTACLE", "CLASS_POINT", "CLASS_TARGET", "Box3", "classify_points",
@@ -38,21 +40,13 @@ class Box3:
 
 
 def quaternion_matrix(t: Sequence[float], q: Sequence[float]) -> npt.NDArray[np.float64]:
-    """The 4x4 rigid transform of translation ``t`` (m) and unit quaternion ``q`` = (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in q)
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
-    if not np.isfinite(norm) or norm == 0:
-        x, y, z, w = 0.0, 0.0, 0.0, 1.0
-    else:
-        x, y, z, w = x / norm, y / norm, z / norm, w / norm
-    m = np.eye(4)
-    m[:3, :3] = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
-    m[:3, 3] = [float(v) for v in t]
-    return m
+    """The 4x4 rigid transform of translation ``t`` (m) and quaternion ``q`` = (x, y, z, w)
+    (:func:`workbench.decode.transform_to_matrix`); a zero or non-finite quaternion is read as no
+    rotation, so a page still shows the points of a run with a broken static transform."""
+    try:
+        return transform_to_matrix([float(v) for v in t], [float(v) for v in q])
+    except DecodeError:
+        return transform_to_matrix([float(v) for v in t], [0.0, 0.0, 0.0, 1.0])
 
 
 def classify_points(xyz: npt.ArrayLike, boxes: Sequence[Box3]) -> npt.NDArray[np.int8]:

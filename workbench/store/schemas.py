@@ -280,6 +280,24 @@ _OBSTACLES = TableSchema(
     ),
 )
 
+_TARGET_POINTS = TableSchema(
+    "target_points", 1, "what perception found in the last frame of a run that had a target obstacle: "
+    "the target's points and the ground's, one row per point, in the robot frame at the frame's time "
+    "(a cloud twin is built from them without reading the bag again)", "features",
+    (
+        _run_id(),
+        _stamp("the frame"),
+        Column("frame_index", _I32, "frame_index of the frame in the frames table"),
+        _topic("the cloud"),
+        Column("obstacle", _I32, "index of the target obstacle within its frame (obstacles table)"),
+        *_floats("x y z", _F32, "{axis} coordinate of the point in the robot frame (x forward, z up)", "m"),
+        Column("label", _I32, "what perception made of the point: the target's obstacle index, or -1 for "
+                              "ground"),
+        Column("config_hash", _STR, "hash of the feature config the points were labelled with"),
+    ),
+    compression="snappy",
+)
+
 _PUSH_EVENTS = TableSchema(
     "push_events", 1, "one row per push found in a run's force stream by the push-event detector",
     "features",
@@ -379,8 +397,8 @@ _REPLAY_TRACES = TableSchema(
 )
 
 TABLES: Final[Mapping[str, TableSchema]] = {
-    t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES, _PUSH_EVENTS,
-                        _PREDICTIONS, _REPLAYS, _REPLAY_TRACES)
+    t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES, _TARGET_POINTS,
+                        _PUSH_EVENTS, _PREDICTIONS, _REPLAYS, _REPLAY_TRACES)
 }
 """Every table of the store by name, in the order they are documented."""
 
