@@ -18,10 +18,10 @@ import dataclasses
 import numpy as np
 
 from workbench.replay import PushLog, ReplayCase, ReplayParams, replay_case
-from workbench.replay.command import arm_config, predetermined_command
-from workbench.replay.session import _heading_in_world, _physics, build_twin
-from workbench.sim import SimConfig, simulate_experiment
-from workbench.sim.twin import PushTwin
+from workbench.replay.command import predetermined_command
+from workbench.replay.session import _heading_in_world, build_twin
+from workbench.sim import SimConfig, simulate_experiment, truth_height_map
+from workbench.twin import PushTwin
 
 
 def main() -> None:
@@ -39,10 +39,10 @@ def main() -> None:
                       pose_m=np.array([p.position_m for p in poses]),
                       pose_quat_xyzw=np.array([p.orientation_xyzw for p in poses]),
                       moved=bool(res.truth["moved"]))
-        case = ReplayCase(res.name, "truth", log, truth=res.truth)
+        case = ReplayCase(res.name, "truth", log, truth=res.truth, terrain=truth_height_map(res.truth))
         spec = build_twin(case, params)
-        with PushTwin(spec.ground, spec.rock, _physics(params), arm_config(params)) as twin:
-            twin.place_rock(spec.position_m, spec.quat_wxyz)
+        with PushTwin(spec.ground, spec.rock, params.physics, params.arm) as twin:
+            twin.place_rock(spec.position_m, spec.quat_xyzw)
             cmd = predetermined_command(twin, spec.normal, _heading_in_world(spec), params)
             twin.place_arm(cmd.frame)
             trace = twin.push(cmd.targets_m, record_every=2)

@@ -10,15 +10,26 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
+import workbench.app.replay as app_replay
 from workbench.app.config import IngestConfig
+from workbench.app.faults import SkippedRun
 from workbench.app.ingest import ingest
 from workbench.app.perception import PerceptionConfig
-from workbench.app.replay import calibrate_runs, replay_key, replay_runs
+from workbench.app.replay import (
+    CalibrationReport,
+    ReplayResult,
+    ReplaySetup,
+    calibrate_runs,
+    replay_key,
+    replay_runs,
+)
 from workbench.app.simulate import simulate
 from workbench.cli.cmd_replay import register
-from workbench.replay import ReplayParams
-from workbench.sim import PhysicsConfig, SimConfig
+from workbench.core import ConfigError
+from workbench.replay import CalibrationResult, CalibrationStep, ReplayParams
+from workbench.sim import SimConfig
 from workbench.store import Store
+from workbench.twin import PhysicsConfig
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +96,59 @@ def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
         assert key in objs[0]
 
 
+def _calibration(tmp_path: Path) -> CalibrationReport:
+    name = "physics.mu_static"
+    params = ReplayParams().with_values({name: 0.35})
+    steps = (CalibrationStep({name: 0.4}, 0.2), CalibrationStep({name: 0.35}, 0.1))
+    result = CalibrationResult(params, (name,), 0.2, 0.1, steps, "minimize_scalar(bounded)", True)
+    return CalibrationReport(result, tmp_path / "cal.toml", ("r1", "r2"), ("r3",), 0.3, float("nan"), (),
+                             skipped=(SkippedRun("r4", "replay", "no run 'r4'"),))
+
+
+@pytest.mark.parametrize("json_out", [False, True])
+def test_the_command_prints_a_calibration(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                          json_out: bool) -> None:
+    seen: list[ReplaySetup] = []
+
+    def run(store: Path, setup: ReplaySetup) -> ReplayResult:
+        seen.append(setup)
+        return ReplayResult(calibration=_calibration(tmp_path))
+
+    monkeypatch.setattr(app_replay, "run_replay", run)
+    app = typer.Typer()
+    register(app)
+    app.command("noop")(lambda: None)
+    res = CliRunner().invoke(app, ["replay", "r1", "r2", "--calibrate", "--param", "physics.mu_static",
+                                   "--held-out", "r3", *(["--json"] if json_out else [])],
+                             standalone_mode=False)
+    assert res.exception is None, res.output
+    assert res.return_value == 3  # a run was left out
+    assert seen[0].calibrate
+    assert seen[0].names == ("physics.mu_static",)
+    assert seen[0].held_out == ("r3",)
+    assert "SKIPPED r4 no run 'r4'" in res.stderr
+    if json_out:
+        doc = json.loads(res.stdout)
+        assert doc["values"] == {"physics.mu_static": 0.35}
+        assert doc["held_out_after"] is None
+        assert doc["path"][1] == {"values": {"physics.mu_static": 0.35}, "objective": 0.1}
+    else:
+        assert res.stdout.splitlines()[0] == ("calibrated physics.mu_static = 0.35 "
+                                              "(minimize_scalar(bounded), 2 evaluations)")
+        assert "held-out mean nrmse_50ms (cloud twins): 0.3000 -> nan" in res.stdout
+
+
+def test_the_command_leaves_errors_to_the_one_boundary(tmp_path: Path) -> None:
+    # no error handling of its own: the error (and its exit code) reaches workbench.cli.main's boundary
+    app = typer.Typer()
+    register(app)
+    app.command("noop")(lambda: None)
+    res = CliRunner().invoke(app, ["replay", "run0", "--store", str(tmp_path), "--params",
+                                   str(tmp_path / "missing.toml")], standalone_mode=False)
+    assert isinstance(res.exception, ConfigError)
+    assert "missing.toml: config file not found" in str(res.exception)
+
+
 @pytest.mark.slow
 def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud_twins(
         tmp_path_factory: pytest.TempPathFactory) -> None:
@@ -95,11 +159,11 @@ def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud
     by_run = {Path(str(r["source_path"])).name: str(r["run_id"])
               for r in Store.open(out / "store").query("SELECT run_id, source_path FROM runs").to_pylist()}
     ids = [by_run[b.name] for b in bags]
-    rep = calibrate_runs(out / "store", ids[:8], ReplayParams(), ["mu"], out / "calibrated.toml",
-                         held_out=ids[8:], truth=True, held_out_truth=False, jobs=2, xtol=0.002,
-                         max_evaluations=25)
+    rep = calibrate_runs(out / "store", ids[:8], ReplayParams(), ["physics.mu_static"],
+                         out / "calibrated.toml", held_out=ids[8:], truth=True, held_out_truth=False, jobs=2,
+                         xtol=0.002, max_evaluations=25)
     assert rep.held_out_source == "cloud"
     assert rep.result.objective < rep.result.initial_objective
-    assert rep.result.params.mu < 0.4  # towards the true 0.3 (see issue 8's note)
+    assert rep.result.params.physics.mu_static < 0.4  # towards the true 0.3 (see issue 8's note)
     assert rep.held_out_after < rep.held_out_before
-    assert "mu = " in (out / "calibrated.toml").read_text()
+    assert f"mu_static = {rep.result.params.physics.mu_static!r}\n" in (out / "calibrated.toml").read_text()

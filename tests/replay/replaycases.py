@@ -7,7 +7,8 @@ import functools
 import numpy as np
 
 from workbench.replay import PushLog, ReplayCase
-from workbench.sim import ExperimentResult, PhysicsConfig, SimConfig, simulate_experiment
+from workbench.sim import ExperimentResult, SimConfig, simulate_experiment, truth_height_map
+from workbench.twin import PhysicsConfig
 
 
 @functools.lru_cache(maxsize=32)
@@ -18,7 +19,8 @@ def experiment(index: int, mu: float = 0.6, seed: int = 0) -> ExperimentResult:
 
 
 def truth_case(result: ExperimentResult, with_poses: bool = True) -> ReplayCase:
-    """The replay case of an in-memory experiment, its twin from the ground truth."""
+    """The replay case of an in-memory experiment, its twin from the ground truth (on the terrain the
+    truth records, as the app gives it)."""
     w = result.wrench
     poses = result.ee_poses
     log = PushLog(
@@ -30,4 +32,4 @@ def truth_case(result: ExperimentResult, with_poses: bool = True) -> ReplayCase:
                         else None),
         moved=bool(result.truth["moved"]),
     )
-    return ReplayCase(result.name, "truth", log, truth=result.truth)
+    return ReplayCase(result.name, "truth", log, truth=result.truth, terrain=truth_height_map(result.truth))

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from replaycases import experiment, truth_case
 
-from workbench.replay import CloudView, ReplayCase, ReplayParams, replay_case
+from workbench.replay import NOMINAL_PHYSICS, CloudView, ReplayCase, ReplayParams, replay_case
 
 
 def test_a_truth_twin_reproduces_a_held_push_to_the_noise() -> None:
@@ -22,7 +22,7 @@ def test_a_truth_twin_reproduces_a_held_push_to_the_noise() -> None:
 
 def test_a_truth_twin_reproduces_a_sliding_push_and_its_lag() -> None:
     result = experiment(10, mu=0.45, seed=2)  # flat, 0.78 kg: slides without tumbling
-    out = replay_case(truth_case(result), ReplayParams(mu=0.45))
+    out = replay_case(truth_case(result), ReplayParams().with_values({"physics.mu_static": 0.45}))
     assert out.comparison is not None
     assert out.comparison.nrmse_50ms < 0.03
     assert out.moved_sim is True
@@ -44,6 +44,13 @@ def test_without_poses_the_predetermined_push_is_replayed() -> None:
     assert out.status == "ok"
     assert out.command_source == "predetermined"
     assert out.moved_sim is False
+
+
+def test_a_truth_run_without_its_terrain_is_reported_not_raised() -> None:
+    case = dataclasses.replace(truth_case(experiment(6)), terrain=None)
+    out = replay_case(case, ReplayParams())
+    assert out.status == "failed"
+    assert "terrain" in out.message
 
 
 def test_a_run_without_wrench_samples_is_reported_not_raised() -> None:
@@ -77,7 +84,7 @@ def _box_cloud() -> CloudView:
 
 def test_a_cloud_twin_that_does_not_settle_is_reported() -> None:
     log = truth_case(experiment(6)).log
-    params = ReplayParams(settle_timeout_s=0.005)
+    params = ReplayParams(physics=dataclasses.replace(NOMINAL_PHYSICS, settle_timeout_s=0.005))
     out = replay_case(ReplayCase("r", "cloud", log, cloud=_box_cloud()), params)
     assert out.status == "unsettled"
     assert "rest" in out.message

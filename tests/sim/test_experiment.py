@@ -8,6 +8,8 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from workbench.core import SimError
+from workbench.decode import quaternion_to_matrix
 from workbench.sim import (
     FRAME_BASE,
     FRAME_CAMERA,
@@ -20,7 +22,7 @@ from workbench.sim import (
     classify_slope,
     depth_sigma_m,
     plan_run,
-    quat_to_matrix,
+    truth_height_map,
 )
 
 
@@ -101,8 +103,7 @@ def test_clouds_are_organised_and_recorded_during_the_approach(experiment: Exper
 def _pose(transforms: list, parent: str, child: str, stamp: int) -> tuple[np.ndarray, np.ndarray]:
     tr = next(t for t in transforms
               if t.parent_frame == parent and t.child_frame == child and t.stamp_ns == stamp)
-    x, y, z, w = tr.rotation_xyzw
-    return quat_to_matrix((w, x, y, z)), np.asarray(tr.translation_m)
+    return quaternion_to_matrix(tr.rotation_xyzw), np.asarray(tr.translation_m)
 
 
 def test_clouds_through_tf_land_on_the_height_map_within_1_mm(experiment: ExperimentResult,
@@ -126,8 +127,7 @@ def test_the_base_is_gravity_aligned_and_faces_the_push(experiment: ExperimentRe
     base = [t for t in experiment.tf if t.child_frame == FRAME_BASE]
     heading = experiment.truth["push_heading_rad"]
     for t in base:
-        x, y, z, w = t.rotation_xyzw
-        rot = quat_to_matrix((w, x, y, z))
+        rot = quaternion_to_matrix(t.rotation_xyzw)
         assert rot[:, 2] == pytest.approx([0.0, 0.0, 1.0], abs=1e-9)
         assert rot[:, 0] == pytest.approx([np.cos(heading), np.sin(heading), 0.0], abs=1e-9)
     # the end effector moves along the push axis during the push
@@ -146,3 +146,11 @@ def test_the_campaign_plan_balances_rocks_and_terrain_classes() -> None:
     assert set(counts.values()) == {5}
     no_flat = SimConfig(campaign=CampaignConfig(proportions=(1.0, 0.0, 1.0)))
     assert Counter(t for _, t in (plan_run(no_flat, i) for i in range(60))) == {"uphill": 30, "downhill": 30}
+
+
+def test_the_truth_records_the_terrain_to_make_it_again(experiment: ExperimentResult, sim_config: SimConfig,
+                                                        sim_seed: int) -> None:
+    again = truth_height_map(experiment.truth)
+    assert np.array_equal(again.heights_m, campaign_height_map(sim_config.terrain, sim_seed).heights_m)
+    with pytest.raises(SimError, match="no terrain record"):
+        truth_height_map({"name": "x", "terrain_map": {"seed": 0, "config": [1, 2]}})

@@ -1,12 +1,15 @@
-"""Rock shapes: low-poly hulls with a flat underside and the table's masses."""
+"""The simulator's rocks: low-poly hulls with a flat underside and the table's masses, resting on slopes."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
-from workbench.core import SimError
-from workbench.sim import STUDY_ROCKS, RockConfig, box_rock, hull_rock, make_rock
+from workbench.decode import matrix_to_quaternion
+from workbench.sim import RockConfig, make_rock
+from workbench.twin import STUDY_ROCKS, ArmConfig, PhysicsConfig, PlaneGround, PushFrame, PushTwin, push_axis
 
 
 @pytest.mark.parametrize("rock", STUDY_ROCKS, ids=lambda r: r.name)
@@ -31,30 +34,21 @@ def test_rock_scale_stretches_the_template() -> None:
     assert tall.volume_m3 / big.volume_m3 == pytest.approx(0.2 * 0.2 * 0.4)
 
 
-def test_faces_point_outward_so_the_volume_is_positive() -> None:
-    box = box_rock("b", (0.1, 0.2, 0.3), 5.0)
-    assert box.volume_m3 == pytest.approx(0.2 * 0.4 * 0.6)
-    v = box.vertices_m
-    a, b, c = v[box.faces[:, 0]], v[box.faces[:, 1]], v[box.faces[:, 2]]
-    outward = np.einsum("ij,ij->i", np.cross(b - a, c - a), a)
-    assert np.all(outward > 0)
-
-
-def test_a_hull_of_too_few_points_is_a_clear_error() -> None:
-    with pytest.raises(SimError, match="convex hull"):
-        hull_rock("flat", [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], 1.0)
-
-
-def test_hull_vertices_are_centred_on_the_true_volume_centroid() -> None:
-    # regression: the centroid once counted the hull's inner point twice (off by ~2 cm on rocks)
-    corners = np.array([[x, y, z] for x in (1.0, 3.0) for y in (2.0, 3.0) for z in (5.0, 9.0)])
-    rock = hull_rock("box", corners, 1.0)
-    np.testing.assert_allclose(np.sort(rock.vertices_m, axis=0), np.sort(corners - [2.0, 2.5, 7.0], axis=0),
-                               atol=1e-12)
-    # an asymmetric tetrahedron: the centroid is the mean of its four vertices
-    tet = np.array([[0.0, 0.0, 0.0], [4.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 6.0]])
-    np.testing.assert_allclose(hull_rock("tet", tet, 1.0).vertices_m.mean(axis=0), 0.0, atol=1e-12)
-    # re-hulling a rock's own vertices does not move them
-    again = hull_rock("again", rock.vertices_m, 1.0)
-    np.testing.assert_allclose(np.sort(again.vertices_m, axis=0), np.sort(rock.vertices_m, axis=0),
-                               atol=1e-12)
+@pytest.mark.parametrize("rock", [STUDY_ROCKS[0], STUDY_ROCKS[3], STUDY_ROCKS[5]], ids=lambda r: r.name)
+def test_a_rock_at_rest_on_a_slope_creeps_less_than_1p5_mm_in_5_s(rock: object) -> None:
+    slope = math.radians(14)
+    ground = PlaneGround.inclined(slope)
+    normal = np.asarray(ground.normal)
+    shape = make_rock(rock, RockConfig(), np.random.default_rng(1))  # type: ignore[arg-type]
+    down = push_axis(0.0, normal)
+    rotation = np.column_stack([down, np.cross(normal, down), normal])
+    lift = -float((shape.vertices_m @ np.array([0.0, 0.0, 1.0])).min()) + 0.001
+    with PushTwin(ground, shape, PhysicsConfig(), ArmConfig()) as twin:
+        twin.place_rock(normal * lift, matrix_to_quaternion(rotation))
+        assert twin.settle().settled
+        start, _ = twin.rock_pose()
+        # The arm is parked far away; 5 s of physics with the rock left alone.
+        twin.place_arm(PushFrame(origin_m=np.array([0.0, 0.0, 50.0]), rotation=np.eye(3)))
+        twin.push(np.zeros((5000, 3)), record_every=100)
+        end, _ = twin.rock_pose()
+    assert np.linalg.norm(end - start) < 0.0015

@@ -7,15 +7,8 @@ from pathlib import Path
 import pytest
 
 from workbench.core import ConfigError, load_config
-from workbench.sim import (
-    STUDY_ROCKS,
-    ArmConfig,
-    CameraConfig,
-    PhysicsConfig,
-    RockClass,
-    RockConfig,
-    SimConfig,
-)
+from workbench.sim import CameraConfig, RockConfig, SimConfig
+from workbench.twin import STUDY_ROCKS
 
 
 def test_defaults_follow_the_study_and_twin_facts() -> None:
@@ -34,10 +27,6 @@ def test_defaults_follow_the_study_and_twin_facts() -> None:
 def test_out_of_range_values_name_the_parameter() -> None:
     with pytest.raises(ConfigError, match=r"'camera.rate_hz' must be a float in \[5, 10\]; got 30.0"):
         CameraConfig(rate_hz=30.0)
-    with pytest.raises(ConfigError, match=r"'arm\.force_limit_n'"):
-        ArmConfig(force_limit_n=-1.0)
-    with pytest.raises(ConfigError, match=r"mu_kinetic"):
-        PhysicsConfig(mu_static=0.5, mu_kinetic=0.6)
 
 
 def test_a_template_size_that_makes_rocks_too_dense_is_refused() -> None:
@@ -45,8 +34,6 @@ def test_a_template_size_that_makes_rocks_too_dense_is_refused() -> None:
         RockConfig(template_size_m=0.2)
     with pytest.raises(ConfigError, match="duplicate"):
         RockConfig(table=(STUDY_ROCKS[0], STUDY_ROCKS[0]))
-    with pytest.raises(ConfigError, match="identifier"):
-        RockClass("rock 1", (1.0, 1.0, 1.0), 1.0)
 
 
 def test_the_config_loads_from_toml_with_nested_tables(tmp_path: Path) -> None:

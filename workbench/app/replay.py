@@ -5,22 +5,25 @@ For each run: the F/T samples (the wrench topic with the most samples), the end-
 truth sidecar beside the bag (``<name>.truth.json``), the rock label and outcome (``labels`` view),
 and for a cloud twin the last perceived frame whose features have a target obstacle: its cloud is
 re-read from the run's source bag, carried into the robot frame through the bag's tf (as ingest
-does) and featurised again for the per-point labels. Runs replay in ``jobs`` worker processes;
-results go to the ``replays`` and ``replay_traces`` tables under the key ``<params hash>`` (cloud
-twins) or ``<params hash>-truth`` (truth twins).
+does) and featurised again for the per-point labels; a truth twin gets the simulated terrain the
+sidecar records, generated again by the simulator. Runs replay in ``jobs`` worker processes
+(:func:`~workbench.app.runloop.run_each`); results go to the ``replays`` and ``replay_traces``
+tables under the key ``<params hash>`` (cloud twins) or ``<params hash>-truth`` (truth twins).
 
 A run that cannot be replayed costs that run only: an error of
 :data:`~workbench.app.faults.RUN_FAULTS` while its case is gathered, replayed or stored (or its worker
-dies) is a ``failed`` outcome naming the reason, and the other runs go on.
+dies) is a ``failed`` outcome naming the reason, and the other runs go on. :func:`run_replay` is
+``workbench replay``: a replay of the runs or, with ``calibrate``, a calibration.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
-from collections.abc import Callable, Sequence
+import os
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,11 +31,10 @@ from typing import Any
 import numpy as np
 
 from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
+from workbench.app.frames import load_target_points, transform_buffer
 from workbench.app.perception import PerceptionConfig
-from workbench.core import DecodeError, ReplayError, WorkbenchError, config_to_dict
-from workbench.decode import MessageTypes, TransformBuffer, decode_pointcloud2, decode_tf
-from workbench.features import compute_frame_features
-from workbench.io import open_bag
+from workbench.app.runloop import die_with_parent, run_each
+from workbench.core import ReplayError, WorkbenchError, config_to_dict
 from workbench.replay import (
     CalibrationResult,
     CalibrationStep,
@@ -42,15 +44,18 @@ from workbench.replay import (
     ReplayOutcome,
     ReplayParams,
     calibrate,
+    load_params,
     mean_error,
     params_hash,
     replay_case,
     write_params,
 )
-from workbench.store import Store
+from workbench.sim import truth_height_map
+from workbench.store import Store, sql_string
+from workbench.twin import HeightMap
 
-__all__ = ["CalibrationReport", "calibrate_runs", "load_case", "replay_key", "replay_runs", "sidecar_path",
-           "skipped_replays"]
+__all__ = ["CalibrationReport", "ReplayResult", "ReplaySetup", "calibrate_runs", "load_case", "replay_key",
+           "replay_runs", "run_replay", "sidecar_path", "skipped_replays"]
 
 
 def replay_key(params: ReplayParams, truth: bool) -> str:
@@ -64,14 +69,11 @@ def sidecar_path(source: Path) -> Path:
     return source.parent / f"{name}.truth.json"
 
 
-def _q(text: str) -> str:
-    return "'" + text.replace("'", "''") + "'"
-
-
 def _label(store: Store, run_id: str) -> tuple[str | None, str | None]:
     """(rock, outcome) labels of a run; (None, None) when there are none or no labels view."""
     try:
-        rows = store.query(f"SELECT rock, outcome FROM labels WHERE run_id = {_q(run_id)}").to_pylist()
+        sql = f"SELECT rock, outcome FROM labels WHERE run_id = {sql_string(run_id)}"
+        rows = store.query(sql).to_pylist()
     except WorkbenchError:
         return None, None
     if not rows:
@@ -79,57 +81,11 @@ def _label(store: Store, run_id: str) -> tuple[str | None, str | None]:
     return rows[0].get("rock"), rows[0].get("outcome")
 
 
-def _read_cloud(
-    source: Path, topic: str, log_time_ns: int, stamp_ns: int, push_ns: int, perception: PerceptionConfig
-) -> tuple[np.ndarray, np.ndarray, int | None]:
-    """The frame's points in the robot frame at the push, per-point labels and target id."""
-    robot = perception.frames.robot_frame
-    with open_bag(source) as reader:
-        types = MessageTypes(reader.connections)
-        tfs = {
-            c.id for c in reader.connections if c.msgtype in ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
-        }
-        clouds = {c.id for c in reader.connections if c.topic == topic}
-        buf = TransformBuffer()
-        cloud = None
-        for msg in reader.messages([c for c in reader.connections if c.id in tfs | clouds]):
-            try:
-                if msg.connection.id in tfs:
-                    for t in decode_tf(msg, types):
-                        try:
-                            buf.add(t)
-                        except DecodeError:
-                            continue
-                elif cloud is None and msg.log_time_ns == log_time_ns:
-                    cloud = decode_pointcloud2(msg, types, extra_fields=False)
-            except DecodeError:
-                continue
-    if cloud is None:
-        raise WorkbenchError(f"{source}: frame at log time {log_time_ns} of {topic} not found again")
-    try:
-        matrix = buf.lookup(robot, cloud.frame_id, stamp_ns)
-    except DecodeError:
-        matrix = perception.frames.fallback_matrix()
-    pts = cloud.xyz.reshape(-1, 3).astype(np.float64) @ matrix[:3, :3].T + matrix[:3, 3]
-    feats = compute_frame_features(
-        pts,
-        perception.features,
-        sensor_origin=(float(matrix[0, 3]), float(matrix[1, 3]), float(matrix[2, 3])),
-    )
-    # The base may have moved between the frame and the push: carry the points into the base at the push.
-    for world in ("odom", "map"):
-        if buf.can_transform(world, robot, stamp_ns) and buf.can_transform(world, robot, push_ns):
-            move = np.linalg.inv(buf.lookup(world, robot, push_ns)) @ buf.lookup(world, robot, stamp_ns)
-            pts = pts @ move[:3, :3].T + move[:3, 3]
-            break
-    return pts, feats.labels, feats.target
-
-
 def load_case(
     store: Store, run_id: str, truth: bool, perception: PerceptionConfig, pose_topic: str | None = None
 ) -> ReplayCase:
     """Gather one run's replay inputs (never raises for missing data: the replay reports it)."""
-    rid = _q(run_id)
+    rid = sql_string(run_id)
     runs = store.query(f"SELECT source_path FROM runs WHERE run_id = {rid}").to_pylist()
     if not runs:
         raise WorkbenchError(
@@ -142,7 +98,7 @@ def load_case(
     if topics:
         w = store.query(
             f"SELECT stamp_ns, fx, fy, fz FROM wrench WHERE run_id = {rid} AND topic = "
-            f"{_q(str(topics[0]['topic']))} ORDER BY stamp_ns"
+            f"{sql_string(str(topics[0]['topic']))} ORDER BY stamp_ns"
         )
         wrench_ns = w.column("stamp_ns").to_numpy().astype(np.int64)
         force = np.column_stack([w.column(c).to_numpy() for c in ("fx", "fy", "fz")]).astype(np.float64)
@@ -152,7 +108,7 @@ def load_case(
         r["topic"]
         for r in store.query(
             f"SELECT DISTINCT topic FROM poses WHERE run_id = {rid} AND frame_id = "
-            f"{_q(perception.frames.robot_frame)} ORDER BY topic"
+            f"{sql_string(perception.frames.robot_frame)} ORDER BY topic"
         ).to_pylist()
     ]
     chosen = (
@@ -167,7 +123,7 @@ def load_case(
     if chosen is not None:
         p = store.query(
             f"SELECT stamp_ns, px, py, pz, qx, qy, qz, qw FROM poses WHERE run_id = {rid} AND "
-            f"topic = {_q(str(chosen))} ORDER BY stamp_ns"
+            f"topic = {sql_string(str(chosen))} ORDER BY stamp_ns"
         )
         pose_ns = p.column("stamp_ns").to_numpy().astype(np.int64)
         pose_m = np.column_stack([p.column(c).to_numpy() for c in ("px", "py", "pz")]).astype(np.float64)
@@ -189,25 +145,33 @@ def load_case(
         wrench_ns=wrench_ns, force_n=force, pose_ns=pose_ns, pose_m=pose_m, pose_quat_xyzw=pose_q, moved=moved
     )
     if truth:
-        return ReplayCase(run_id, "truth", log, truth=truth_doc)
+        return ReplayCase(run_id, "truth", log, truth=truth_doc, terrain=_truth_terrain(truth_doc))
     cloud = None
-    frames = store.query(
-        f"SELECT o.frame_index, f.topic, f.log_time_ns, f.stamp_ns FROM obstacles o JOIN frames f "
-        f"ON o.run_id = f.run_id AND o.frame_index = f.frame_index AND o.topic = f.topic "
-        f"WHERE o.run_id = {rid} AND o.is_target AND o.config_hash = {_q(perception.key)} "
-        "ORDER BY o.frame_index DESC LIMIT 1"
-    ).to_pylist()
-    if frames:
-        f = frames[0]
-        push_ns = int(pose_ns[0]) if pose_ns is not None and pose_ns.size else int(f["stamp_ns"])
-        pts, labels, target = _read_cloud(
-            source, str(f["topic"]), int(f["log_time_ns"]), int(f["stamp_ns"]), push_ns, perception
-        )
+    points = load_target_points(store, run_id, perception.key)
+    if points is None and store.query(
+            f"SELECT 1 FROM obstacles WHERE run_id = {rid} AND is_target AND config_hash = "
+            f"{sql_string(perception.key)} LIMIT 1").num_rows:
+        raise WorkbenchError(f"run {run_id}: its features were stored without their target points (an "
+                             "older workbench); recompute them with 'workbench features --force --runs "
+                             f"{run_id}'")
+    if points is not None:
+        push_ns = int(pose_ns[0]) if pose_ns is not None and pose_ns.size else points.stamp_ns
+        tf = transform_buffer(store.table("tf", [run_id]).to_pylist())
         truth_mass = float(truth_doc["mass_kg"]) if truth_doc and "mass_kg" in truth_doc else None
-        cloud = CloudView(
-            points_m=pts, labels=labels, target=target, rock_label=rock_label, truth_mass_kg=truth_mass
-        )
+        cloud = CloudView(points_m=points.carried(tf, perception.frames.robot_frame, push_ns),
+                          labels=points.labels, target=points.target, rock_label=rock_label,
+                          truth_mass_kg=truth_mass)
     return ReplayCase(run_id, "cloud", log, cloud=cloud)
+
+
+def _truth_terrain(truth: Mapping[str, Any] | None) -> HeightMap | None:
+    """The simulated terrain a truth sidecar records, generated again (None when it records none)."""
+    if truth is None:
+        return None
+    try:
+        return truth_height_map(truth)
+    except WorkbenchError:
+        return None
 
 
 def _nan(x: float | None) -> float:
@@ -288,12 +252,9 @@ def skipped_replays(outcomes: Sequence[ReplayOutcome]) -> tuple[SkippedRun, ...]
                                    if o.status != "ok"])
 
 
-_WORKER_FAULTS: tuple[type[Exception], ...] = (*RUN_FAULTS, BrokenProcessPool)
-"""What a replay worker's future may raise for one run (a worker that died breaks the pool)."""
-
-
 def _pool(jobs: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=die_with_parent, initargs=(os.getpid(),))
 
 
 def replay_runs(
@@ -313,28 +274,12 @@ def replay_runs(
     worker that died is a ``failed`` outcome too). Results come back in run order; ``on_result``
     sees each as it is ready.
     """
-    perc = perception or PerceptionConfig()
     store = Store.open(store_root)
     ids = list(run_ids) if run_ids else store.run_ids()
-    results: list[ReplayOutcome] = []
-    if jobs <= 1 or len(ids) <= 1:
-        for rid in ids:
-            res = _replay_one(str(store.root), rid, params, truth, perc, write)
-            results.append(res)
-            if on_result is not None:
-                on_result(res)
-        return results
-    with _pool(jobs) as pool:
-        futures = [pool.submit(_replay_one, str(store.root), rid, params, truth, perc, write) for rid in ids]
-        for rid, fut in zip(ids, futures, strict=True):
-            try:
-                res = fut.result()
-            except _WORKER_FAULTS as err:
-                res = _failed(rid, truth, err, "the replay worker failed: ")
-            results.append(res)
-            if on_result is not None:
-                on_result(res)
-    return results
+    work = functools.partial(_replay_one, str(store.root), params=params, truth=truth,
+                             perception=perception or PerceptionConfig(), write=write)
+    return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn",
+                    on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "))
 
 
 @dataclass(frozen=True)
@@ -413,7 +358,7 @@ def calibrate_runs(
     finally:
         if pool is not None:
             pool.shutdown()
-    fitted = ", ".join(f"{n} = {getattr(result.params, n):.6g}" for n in result.names)
+    fitted = ", ".join(f"{n} = {result.params.value(n):.6g}" for n in result.names)
     path = write_params(
         result.params,
         out_path,
@@ -446,3 +391,53 @@ def _cases(store: Store, run_ids: Sequence[str], truth: bool, perception: Percep
         except RUN_FAULTS as err:
             problems[run_id] = fault_reason(err)
     return cases
+
+
+@dataclass(frozen=True)
+class ReplaySetup:
+    """What ``workbench replay`` asks for: the runs (none: every committed run), the parameter file
+    (None: the nominal one), truth or cloud twins and the worker count. With ``calibrate`` the
+    parameters ``names`` (default ``physics.mu_static``) are fitted to the runs instead, the fit is
+    checked on the ``held_out`` runs (twins from the cloud with ``held_out_cloud``) and the
+    calibrated parameter file is written to ``out``."""
+
+    runs: tuple[str, ...] = ()
+    params_file: Path | None = None
+    truth: bool = False
+    jobs: int = 1
+    calibrate: bool = False
+    names: tuple[str, ...] = ()
+    held_out: tuple[str, ...] = ()
+    held_out_cloud: bool = False
+    out: Path = Path("replay-calibrated.toml")
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What :func:`run_replay` did: the replay's outcomes in run order, or the calibration."""
+
+    outcomes: tuple[ReplayOutcome, ...] = ()
+    calibration: CalibrationReport | None = None
+
+    @property
+    def skipped(self) -> tuple[SkippedRun, ...]:
+        """The runs left out (a calibration's) or not replayed (every status but ``ok``)."""
+        return self.calibration.skipped if self.calibration is not None else skipped_replays(self.outcomes)
+
+    @property
+    def n_done(self) -> int | None:
+        """Runs replayed (None for a calibration: it is done when it returns)."""
+        return None if self.calibration is not None else len(self.outcomes) - len(self.skipped)
+
+
+def run_replay(store_root: Path, setup: ReplaySetup) -> ReplayResult:
+    """``workbench replay``: replay ``setup.runs`` (:func:`replay_runs`) or, with
+    ``setup.calibrate``, calibrate on them (:func:`calibrate_runs`)."""
+    params = load_params(setup.params_file)
+    if not setup.calibrate:
+        return ReplayResult(tuple(replay_runs(store_root, setup.runs, params, truth=setup.truth,
+                                              jobs=setup.jobs)))
+    report = calibrate_runs(store_root, setup.runs, params, setup.names or ("physics.mu_static",), setup.out,
+                            held_out=setup.held_out, truth=setup.truth, jobs=setup.jobs,
+                            held_out_truth=False if setup.held_out_cloud else None)
+    return ReplayResult(calibration=report)

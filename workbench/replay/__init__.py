@@ -3,7 +3,8 @@
 Library API (``workbench replay`` wraps it through :mod:`workbench.app.replay`):
 
 - :class:`ReplayParams` (:func:`load_params`, :func:`write_params`, :func:`params_hash`): the twin's
-  parameters the log does not show, with documented nominal values;
+  parameters the log does not show, with documented nominal values; its ``physics`` and ``arm`` are
+  :mod:`workbench.twin`'s classes, the simulator's names;
 - :func:`twin_from_truth` / :func:`twin_from_cloud` -> :class:`TwinSpec`: the twin's scene;
 - :func:`command_from_poses` / :func:`predetermined_command` -> :class:`PushCommand`: the push,
   never re-planned from the twin;
@@ -11,13 +12,15 @@ Library API (``workbench replay`` wraps it through :mod:`workbench.app.replay`):
 - :func:`replay_case` ``(ReplayCase, ReplayParams) -> ReplayOutcome``: one replay, never raising
   for a run it cannot replay;
 - :func:`calibrate` -> :class:`CalibrationResult`: bounded fit of chosen parameters.
+
+The twin itself (scene, rock, :class:`~workbench.twin.PushTwin`) is :mod:`workbench.twin`; a replay
+never imports the simulator.
 """
 
 from workbench.replay.calibrate import CalibrationResult, CalibrationStep, Evaluator, calibrate, mean_error
 from workbench.replay.command import (
     CommandSource,
     PushCommand,
-    arm_config,
     command_from_poses,
     predetermined_command,
 )
@@ -30,10 +33,13 @@ from workbench.replay.compare import (
 )
 from workbench.replay.params import (
     CALIBRATABLE,
+    LEGACY_KEYS,
+    NOMINAL_PHYSICS,
     NOMINAL_ROCK_MASSES,
     NOMINAL_SIZE_CLASSES,
     ReplayParams,
     SizeClass,
+    calibration_names,
     load_params,
     params_hash,
     write_params,
@@ -59,6 +65,8 @@ from workbench.replay.session import (
 
 __all__ = [
     "CALIBRATABLE",
+    "LEGACY_KEYS",
+    "NOMINAL_PHYSICS",
     "NOMINAL_ROCK_MASSES",
     "NOMINAL_SIZE_CLASSES",
     "CalibrationResult",
@@ -77,9 +85,9 @@ __all__ = [
     "SizeClass",
     "TwinSource",
     "TwinSpec",
-    "arm_config",
     "build_twin",
     "calibrate",
+    "calibration_names",
     "command_from_poses",
     "compare_forces",
     "fit_local_plane",

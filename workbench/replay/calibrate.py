@@ -16,7 +16,7 @@ import numpy as np
 from scipy import optimize
 
 from workbench.core import ConfigError
-from workbench.replay.params import CALIBRATABLE, ReplayParams
+from workbench.replay.params import CALIBRATABLE, ReplayParams, calibration_names
 from workbench.replay.session import ReplayCase, ReplayOutcome, replay_case
 
 __all__ = ["CalibrationResult", "CalibrationStep", "Evaluator", "calibrate", "mean_error"]
@@ -70,19 +70,17 @@ def calibrate(
     failure_penalty: float = 1.0,
     on_step: Callable[[CalibrationStep], None] | None = None,
 ) -> CalibrationResult:
-    """Fit ``names`` (from :data:`~workbench.replay.params.CALIBRATABLE`) to ``cases``.
+    """Fit ``names`` (from :data:`~workbench.replay.params.CALIBRATABLE`, e.g. ``physics.mu_static``)
+    to ``cases``.
 
     ``bounds`` overrides the default bounds per name; ``xtol`` is the tolerance on the parameters
     (relative to each one's bound width for Powell); at most ``max_evaluations`` objective calls.
     """
     if not cases:
         raise ConfigError("calibration needs at least one run")
-    chosen = tuple(dict.fromkeys(names))
+    chosen = calibration_names(names)
     if not chosen:
         raise ConfigError(f"name at least one parameter to calibrate ({', '.join(CALIBRATABLE)})")
-    for n in chosen:
-        if n not in CALIBRATABLE:
-            raise ConfigError(f"cannot calibrate {n!r}; choose from {', '.join(CALIBRATABLE)}")
     box = {n: (bounds or {}).get(n, CALIBRATABLE[n]) for n in chosen}
     run = evaluate or _sequential
     path: list[CalibrationStep] = []
@@ -101,7 +99,7 @@ def calibrate(
             on_step(step)
         return value
 
-    x0 = np.array([float(getattr(params, n)) for n in chosen])
+    x0 = np.array([params.value(n) for n in chosen])
     initial = objective(x0)
     if len(chosen) == 1:
         lo, hi = box[chosen[0]]

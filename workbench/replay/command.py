@@ -2,13 +2,14 @@
 
 With a logged end-effector trajectory (:func:`command_from_poses`) the push frame is the tool's
 logged frame at the start, and the per-step command of the compliant push axis is reconstructed
-from what the arm logged: a position-controlled arm with stiffness ``kp`` deflects by its force over
-``kp``, so the command is the tool's position plus ``(f + kv v) / kp`` (the tared force along the
-axis, the tool's speed). That recovers the arm's smooth commanded motion even through a breakaway,
+from what the arm logged: a position-controlled arm with stiffness ``kp_n_m`` deflects by its force
+over ``kp_n_m``, so the command is the tool's position plus ``(f + kv v) / kp`` (the tared force along
+the axis, the tool's speed). That recovers the arm's smooth commanded motion even through a breakaway,
 where the tool itself jumps. Where the logged force sits at the arm's force cap the deflection is
 unknown; the command is then led ``saturation_lead_m`` ahead so a twin that also holds the rock
 stays at the cap. Without a trajectory (:func:`predetermined_command`) the configured
-predetermined push of :mod:`workbench.sim.push` is placed by the twin's rock and ground.
+predetermined push of :mod:`workbench.twin.push` (the replay's ``arm``) is placed by the twin's rock
+and ground.
 """
 
 from __future__ import annotations
@@ -19,11 +20,12 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from workbench.decode import quaternion_to_matrix
 from workbench.replay.compare import moving_average
 from workbench.replay.params import ReplayParams
-from workbench.sim import ArmConfig, PushFrame, PushTwin, plan_push_frame, push_targets, quat_to_matrix
+from workbench.twin import PushFrame, PushTwin, plan_push_frame, push_targets
 
-__all__ = ["CommandSource", "PushCommand", "arm_config", "command_from_poses", "predetermined_command"]
+__all__ = ["CommandSource", "PushCommand", "command_from_poses", "predetermined_command"]
 
 FloatArray = npt.NDArray[np.float64]
 CommandSource = Literal["poses", "predetermined"]
@@ -42,25 +44,11 @@ class PushCommand:
     source: CommandSource
 
 
-def arm_config(params: ReplayParams) -> ArmConfig:
-    """The simulator's arm with the replay's stiffness, damping, force cap and tool."""
-    return ArmConfig(
-        kp_n_m=params.kp,
-        kv_n_s_m=params.kv_n_s_m,
-        force_limit_n=params.force_limit_n,
-        hold_kp_n_m=params.hold_kp_n_m,
-        hold_kv_n_s_m=params.hold_kv_n_s_m,
-        tool_mass_kg=params.tool_mass_kg,
-        tool_radius_m=params.tool_radius_m,
-    )
-
-
 def _static_offset(rotation: FloatArray, params: ReplayParams) -> FloatArray:
     """Joint deflection (3,) of the tool at rest under its weight (as :meth:`PushTwin.place_arm` sets)."""
-    weight = rotation.T @ (params.tool_mass_kg * GRAVITY)
-    return np.asarray(
-        weight / np.array([params.kp, params.hold_kp_n_m, params.hold_kp_n_m]), dtype=np.float64
-    )
+    arm = params.arm
+    weight = rotation.T @ (arm.tool_mass_kg * GRAVITY)
+    return np.asarray(weight / np.array([arm.kp_n_m, arm.hold_kp_n_m, arm.hold_kp_n_m]), dtype=np.float64)
 
 
 def command_from_poses(
@@ -85,7 +73,7 @@ def command_from_poses(
     pos = np.asarray(position_m, dtype=np.float64)[order]
     q = np.asarray(quat_xyzw, dtype=np.float64)[order]
     w2b = np.asarray(world_from_base, dtype=np.float64)
-    r_base = quat_to_matrix([q[0, 3], q[0, 0], q[0, 1], q[0, 2]])
+    r_base = quaternion_to_matrix(q[0])
     rotation = w2b[:3, :3] @ r_base
     pos_w = pos @ w2b[:3, :3].T + w2b[:3, 3]
     first = pos_w[0]
@@ -106,18 +94,19 @@ def command_from_poses(
     speed = np.column_stack(
         [np.gradient(local[:, k], rel_s) if len(rel_s) > 1 else np.zeros(len(rel_s)) for k in range(3)]
     )
-    gains = np.array([params.kp, params.hold_kp_n_m, params.hold_kp_n_m])
-    damping = np.array([params.kv_n_s_m, params.hold_kv_n_s_m, params.hold_kv_n_s_m])
+    arm = params.arm
+    gains = np.array([arm.kp_n_m, arm.hold_kp_n_m, arm.hold_kp_n_m])
+    damping = np.array([arm.kv_n_s_m, arm.hold_kv_n_s_m, arm.hold_kv_n_s_m])
     command = local + (f_at + damping * speed) / gains
-    held = f_at[:, 0] >= params.saturation_fraction * params.force_limit_n
+    held = f_at[:, 0] >= params.saturation_fraction * arm.force_limit_n
     command[held, 0] = np.maximum(
-        command[held, 0], local[held, 0] + params.force_limit_n / params.kp + params.saturation_lead_m
+        command[held, 0], local[held, 0] + arm.force_limit_n / arm.kp_n_m + params.saturation_lead_m
     )
     # The commanded motion is smooth; the reconstruction carries the sensor's noise over kp.
     if len(rel_s) > 2 and params.command_smooth_s > 0:
         window = max(1, round(params.command_smooth_s / float(np.median(np.diff(rel_s)))))
         command = np.column_stack([moving_average(command[:, k], window) for k in range(3)])
-    dt_ns = round(params.timestep_s * 1e9)
+    dt_ns = round(params.physics.timestep_s * 1e9)
     n_steps = max(1, int((t[-1] - t[0]) // dt_ns))
     step_end = (np.arange(n_steps, dtype=np.float64) + 1.0) * dt_ns
     targets = np.column_stack(
@@ -132,18 +121,14 @@ def command_from_poses(
 
 
 def predetermined_command(
-    twin: PushTwin,
-    normal: npt.ArrayLike,
-    heading_rad: float,
-    params: ReplayParams,
-    arm: ArmConfig | None = None,
-    start_ns: int = 0,
+    twin: PushTwin, normal: npt.ArrayLike, heading_rad: float, params: ReplayParams, start_ns: int = 0
 ) -> PushCommand:
-    """The configured predetermined push (``arm``: the simulator's defaults with the replay's arm),
-    placed for the twin's settled rock and the ground ``normal``, heading ``heading_rad`` in the
-    twin's world (0: the robot's forward axis)."""
-    cfg = arm or arm_config(params)
-    frame, _ = plan_push_frame(twin, heading_rad, normal, cfg)
+    """The predetermined push of the replay's ``arm``, placed for the twin's settled rock and the
+    ground ``normal``, heading ``heading_rad`` in the twin's world (0: the robot's forward axis)."""
+    frame, _ = plan_push_frame(twin, heading_rad, normal, params.arm)
     return PushCommand(
-        frame=frame, targets_m=push_targets(cfg, params.timestep_s), start_ns=start_ns, source="predetermined"
+        frame=frame,
+        targets_m=push_targets(params.arm, params.physics.timestep_s),
+        start_ns=start_ns,
+        source="predetermined",
     )

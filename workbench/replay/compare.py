@@ -127,7 +127,7 @@ def compare_forces(
     log_t, sigma, on_log = tare_onset(lt, lf, start_ns, params)
     sim_t, _, on_sim = tare_onset(st, sf, s_start, params, sigma=sigma)
     base_lag = (on_log - on_sim) if (on_log is not None and on_sim is not None) else start_ns - s_start
-    step = max(1, int(np.median(np.diff(st)))) if st.size > 1 else round(params.timestep_s * 1e9)
+    step = max(1, int(np.median(np.diff(st)))) if st.size > 1 else round(params.physics.timestep_s * 1e9)
     n_grid = round(params.lag_max_s * 1e9 / step)
     keep = (
         (lt >= start_ns)

@@ -2,8 +2,8 @@
 
 Two sources:
 
-- :func:`twin_from_truth`: a simulated run's ground truth sidecar (the campaign's height map, the
-  rock's exact hull, mass and settled pose): the self-consistency check;
+- :func:`twin_from_truth`: a simulated run's ground truth sidecar (the rock's exact hull, mass and
+  settled pose) on the campaign's height map: the self-consistency check;
 - :func:`twin_from_cloud`: what the robot saw. The ground is the plane fitted to the ground points
   around the target rock (slope from its normal); the rock is the convex hull of the target
   obstacle's points together with their projection onto that plane (the unseen underside closed
@@ -24,15 +24,15 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from workbench.core import ConfigError, ReplayError, SimError, config_from_mapping
+from workbench.core import ReplayError, SimError
 from workbench.replay.params import ReplayParams
-from workbench.sim import (
+from workbench.twin import (
     Ground,
     HeightFieldGround,
+    HeightMap,
     PlaneGround,
     RockShape,
-    TerrainConfig,
-    campaign_height_map,
+    from_mujoco_quat,
     hull_rock,
 )
 
@@ -56,7 +56,7 @@ _CLEARANCE_M = 0.002
 @dataclass(frozen=True)
 class TwinSpec:
     """A twin ready to build: ``ground``, ``rock`` (vertices about its centroid), the rock's pose
-    (``position_m`` (3,), ``quat_wxyz`` (4,)) in the twin's world, the ground ``normal`` (3,) under
+    (``position_m`` (3,), ``quat_xyzw`` (4,)) in the twin's world, the ground ``normal`` (3,) under
     the rock, ``slope_rad`` (inclination of that normal), ``world_from_base`` (4, 4) taking the logged
     poses' frame into the world, and where the mass came from."""
 
@@ -64,7 +64,7 @@ class TwinSpec:
     ground: Ground
     rock: RockShape
     position_m: FloatArray
-    quat_wxyz: FloatArray
+    quat_xyzw: FloatArray
     normal: FloatArray
     slope_rad: float
     world_from_base: FloatArray
@@ -81,14 +81,10 @@ def _slope(normal: FloatArray) -> float:
     return float(np.arccos(np.clip(normal[2] / np.linalg.norm(normal), -1.0, 1.0)))
 
 
-def twin_from_truth(truth: Mapping[str, Any], params: ReplayParams) -> TwinSpec:
-    """The twin a simulated run's truth sidecar describes (mass scaled by ``params.mass_scale``)."""
+def twin_from_truth(truth: Mapping[str, Any], terrain: HeightMap, params: ReplayParams) -> TwinSpec:
+    """The twin a simulated run's truth sidecar describes, on the run's ``terrain`` (mass scaled by
+    ``params.mass_scale``)."""
     try:
-        terrain_map = truth["terrain_map"]
-        terrain = config_from_mapping(
-            TerrainConfig, terrain_map["config"], where="truth sidecar", prefix="terrain."
-        )
-        hmap = campaign_height_map(terrain, int(terrain_map["seed"]))
         # The sidecar's vertices are in the simulated rock's body frame: keep them as they are
         # (re-centring them would move the rock within its body).
         verts = np.asarray(truth["rock_vertices_m"], dtype=np.float64)
@@ -101,14 +97,14 @@ def twin_from_truth(truth: Mapping[str, Any], params: ReplayParams) -> TwinSpec:
             volume_m3=float(truth["volume_m3"]),
         )
         position = np.asarray(truth["rock_position_m"], dtype=np.float64)
-        quat = np.asarray(truth["rock_quat_wxyz"], dtype=np.float64)
+        quat = from_mujoco_quat(truth["rock_quat_wxyz"])  # the simulator's MuJoCo body quaternion
         gx, gy = (float(v) for v in truth["ground_gradient"])
         base = np.asarray(truth["base_stop_m"], dtype=np.float64)
         heading = float(truth["push_heading_rad"])
-    except (KeyError, TypeError, ValueError, ConfigError, SimError) as err:
+    except (KeyError, TypeError, ValueError, IndexError) as err:
         raise ReplayError(
             f"truth sidecar of run {truth.get('name', '?')!r} lacks what a twin needs ({err}); "
-            "it must come from workbench.sim"
+            "it must come from the simulator"
         ) from err
     normal = np.array([-gx, -gy, 1.0])
     normal /= np.linalg.norm(normal)
@@ -117,10 +113,10 @@ def twin_from_truth(truth: Mapping[str, Any], params: ReplayParams) -> TwinSpec:
     world_from_base[:3, 3] = base
     return TwinSpec(
         source="truth",
-        ground=HeightFieldGround(hmap),
+        ground=HeightFieldGround(terrain),
         rock=rock,
         position_m=position,
-        quat_wxyz=quat,
+        quat_xyzw=quat,
         normal=normal,
         slope_rad=_slope(normal),
         world_from_base=world_from_base,
@@ -228,7 +224,7 @@ def twin_from_cloud(
         ),
         rock=rock,
         position_m=position,
-        quat_wxyz=np.array([1.0, 0.0, 0.0, 0.0]),
+        quat_xyzw=np.array([0.0, 0.0, 0.0, 1.0]),
         normal=normal,
         slope_rad=_slope(normal),
         world_from_base=np.eye(4),

@@ -1,8 +1,9 @@
 """One replay: build the twin a case describes, settle it, drive the logged push, compare.
 
 A :class:`ReplayCase` holds plain data taken from a run (the app gathers it from the store and the
-bag): the F/T samples, the end-effector poses when logged, and either the truth sidecar or the
-perceived frame the twin is built from. :func:`replay_case` never raises for a run it cannot
+bag): the F/T samples, the end-effector poses when logged, and either the truth sidecar (with the
+simulated terrain it records, which the app generates again) or the perceived frame the twin is
+built from. :func:`replay_case` never raises for a run it cannot
 replay; it returns a :class:`ReplayOutcome` whose ``status`` says why (``no_wrench``,
 ``no_target``, ``unsettled``, ``failed``), so the other runs still replay.
 """
@@ -18,11 +19,11 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.core import ReplayError, SimError
-from workbench.replay.command import PushCommand, arm_config, command_from_poses, predetermined_command
+from workbench.replay.command import PushCommand, command_from_poses, predetermined_command
 from workbench.replay.compare import ForceComparison, compare_forces, tare_onset
 from workbench.replay.params import ReplayParams
 from workbench.replay.scene import TwinSource, TwinSpec, twin_from_cloud, twin_from_truth
-from workbench.sim import PhysicsConfig, PushTwin
+from workbench.twin import HeightMap, PushTwin
 
 __all__ = ["CloudView", "PushLog", "ReplayCase", "ReplayOutcome", "ReplayStatus", "build_twin", "replay_case"]
 
@@ -61,13 +62,17 @@ class CloudView:
 
 @dataclass(frozen=True)
 class ReplayCase:
-    """Everything one replay needs: the run id, the twin's source and the data for it, the log."""
+    """Everything one replay needs: the run id, the twin's source and the data for it, the log.
+
+    A truth twin needs the ``truth`` sidecar and the simulated ``terrain`` it records
+    (the app makes it again with the simulator); a cloud twin needs the ``cloud``."""
 
     run_id: str
     source: TwinSource
     log: PushLog
     truth: Mapping[str, Any] | None = None
     cloud: CloudView | None = None
+    terrain: HeightMap | None = None
 
 
 @dataclass(frozen=True)
@@ -99,7 +104,12 @@ def build_twin(case: ReplayCase, params: ReplayParams) -> TwinSpec:
             raise ReplayError(
                 f"run {case.run_id}: no truth sidecar beside its bag; replay it without --truth"
             )
-        return twin_from_truth(case.truth, params)
+        if case.terrain is None:
+            raise ReplayError(
+                f"run {case.run_id}: the terrain its truth sidecar records could not be made again "
+                "(the sidecar must come from the simulator); replay it without --truth"
+            )
+        return twin_from_truth(case.truth, case.terrain, params)
     cloud = case.cloud
     if cloud is None or cloud.target is None:
         raise ReplayError(
@@ -112,18 +122,6 @@ def build_twin(case: ReplayCase, params: ReplayParams) -> TwinSpec:
         params,
         label=cloud.rock_label,
         truth_mass_kg=cloud.truth_mass_kg,
-    )
-
-
-def _physics(params: ReplayParams) -> PhysicsConfig:
-    return PhysicsConfig(
-        timestep_s=params.timestep_s,
-        impratio=params.impratio,
-        mu_static=params.mu,
-        mu_kinetic=params.mu_kinetic,
-        tool_mu=params.tool_mu,
-        settle_timeout_s=params.settle_timeout_s,
-        settle_drift_m=params.settle_drift_m,
     )
 
 
@@ -165,19 +163,19 @@ def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
     info: dict[str, Any] = {
         "mass_kg": spec.rock.mass_kg,
         "mass_source": spec.mass_source,
-        "mu": params.mu,
+        "mu": params.physics.mu_static,
         "slope_rad": spec.slope_rad,
     }
     try:
-        with PushTwin(spec.ground, spec.rock, _physics(params), arm_config(params)) as twin:
-            twin.place_rock(spec.position_m, spec.quat_wxyz)
+        with PushTwin(spec.ground, spec.rock, params.physics, params.arm) as twin:
+            twin.place_rock(spec.position_m, spec.quat_xyzw)
             # A truth twin starts from the simulator's settled pose; a cloud twin must come to rest.
             settle = twin.settle() if spec.source == "cloud" else None
             if settle is not None and not settle.settled:
                 return out(
                     "unsettled",
                     f"run {case.run_id}: the twin's rock did not come to rest within "
-                    f"{params.settle_timeout_s} s ('replay.settle_timeout_s'); its "
+                    f"{params.physics.settle_timeout_s} s ('replay.physics.settle_timeout_s'); its "
                     "shape or ground is not stable",
                     **info,
                 )
@@ -216,7 +214,7 @@ def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
         return out(
             "failed",
             f"run {case.run_id}: {err}",
-            moved_sim=displacement > params.moved_threshold_m,
+            moved_sim=displacement > params.arm.moved_threshold_m,
             displacement_m=displacement,
             **info,
         )
@@ -224,7 +222,7 @@ def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
         "ok",
         "",
         comparison=comp,
-        moved_sim=displacement > params.moved_threshold_m,
+        moved_sim=displacement > params.arm.moved_threshold_m,
         displacement_m=displacement,
         **info,
     )

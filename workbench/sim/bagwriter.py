@@ -44,6 +44,7 @@ import numpy as np
 from workbench.core import SimError, require
 from workbench.decode import Transform
 from workbench.sim.experiment import ExperimentResult
+from workbench.store import write_text_atomic
 
 __all__ = [
     "BAG_FORMATS",
@@ -289,8 +290,5 @@ def write_experiment(result: ExperimentResult, out_dir: Path, fmt: BagFormatName
         _WRITERS[fmt](result, path, truth)
     except (OSError, ValueError, TypeError, KeyError) as err:
         raise SimError(f"{path}: cannot write the {fmt} bag ({err})") from err
-    sidecar = truth_path(out, result.name)
-    tmp = sidecar.with_name(sidecar.name + ".tmp")
-    tmp.write_text(truth, encoding="utf-8")
-    tmp.replace(sidecar)
+    write_text_atomic(truth_path(out, result.name), truth)
     return path

@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.sim.config import CameraConfig
-from workbench.sim.twin import PushTwin
+from workbench.twin import PushTwin
 
 __all__ = ["CloudFrame", "depth_sigma_m", "optical_rotation", "pixel_rays", "render_cloud"]
 

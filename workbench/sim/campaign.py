@@ -40,6 +40,7 @@ from workbench.sim.experiment import (
     run_name,
     simulate_experiment,
 )
+from workbench.store import write_text_atomic
 
 __all__ = ["CAMPAIGN_FILE", "simulate_campaign"]
 
@@ -162,8 +163,5 @@ def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mca
                     if on_done is not None:
                         on_done(i, paths[i])
     ordered = [paths[i] for i in range(n_runs)]
-    record = out / CAMPAIGN_FILE
-    tmp = record.with_name(record.name + ".tmp")
-    tmp.write_text(_campaign_record(cfg, seed, fmt, ordered), encoding="utf-8")
-    tmp.replace(record)
+    write_text_atomic(out / CAMPAIGN_FILE, _campaign_record(cfg, seed, fmt, ordered))
     return ordered

@@ -34,15 +34,26 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from workbench.core import SimError, config_hash, config_to_dict
-from workbench.decode import Pose, Transform
+from workbench.core import SimError, config_from_mapping, config_hash, config_to_dict
+from workbench.decode import Pose, Transform, matrix_to_quaternion
 from workbench.sim.camera import CloudFrame, optical_rotation, pixel_rays, render_cloud
-from workbench.sim.config import TERRAIN_CLASSES, RockClass, SimConfig, TerrainClass, TerrainConfig
-from workbench.sim.push import coulomb_push_force_n, plan_push_frame, push_targets
-from workbench.sim.rock import RockShape, make_rock
-from workbench.sim.scene import HeightFieldGround
-from workbench.sim.terrain import HeightMap, fit_ground_plane, generate_height_map
-from workbench.sim.twin import PushFrame, PushTrace, PushTwin, matrix_to_quat
+from workbench.sim.config import TERRAIN_CLASSES, SimConfig, TerrainClass, TerrainConfig
+from workbench.sim.rock import make_rock
+from workbench.sim.terrain import fit_ground_plane, generate_height_map
+from workbench.twin import (
+    HeightFieldGround,
+    HeightMap,
+    PushFrame,
+    PushTrace,
+    PushTwin,
+    RockClass,
+    RockShape,
+    SettleResult,
+    coulomb_push_force_n,
+    mujoco_quat,
+    plan_push_frame,
+    push_targets,
+)
 
 __all__ = [
     "FRAME_BASE",
@@ -58,6 +69,7 @@ __all__ = [
     "plan_run",
     "run_name",
     "simulate_experiment",
+    "truth_height_map",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -160,6 +172,25 @@ def campaign_rock(config: SimConfig, seed: int, rock: RockClass) -> RockShape:
     return make_rock(rock, config.rocks, np.random.default_rng([seed, _STREAM_ROCK, k]))
 
 
+def truth_height_map(truth: Mapping[str, Any]) -> HeightMap:
+    """The campaign terrain of a run, generated again from what its truth sidecar records of it
+    (``terrain_map``: the generator's settings and seed; the sidecar does not hold the heights).
+
+    Raises :class:`SimError` when the sidecar has no terrain record (it is not from the simulator)
+    and :class:`~workbench.core.ConfigError` when the recorded settings are out of range."""
+    try:
+        terrain_map = truth["terrain_map"]
+        settings = terrain_map["config"]
+        seed = int(terrain_map["seed"])
+        if not isinstance(settings, Mapping):
+            raise TypeError(f"terrain_map.config is {type(settings).__name__}, not a table")
+    except (KeyError, TypeError, ValueError) as err:
+        raise SimError(f"truth sidecar of run {truth.get('name', '?')!r} has no terrain record ({err!r}); "
+                       "it must come from workbench.sim") from err
+    terrain = config_from_mapping(TerrainConfig, settings, where="truth sidecar", prefix="terrain.")
+    return campaign_height_map(terrain, seed)
+
+
 def _rotation_zyx(yaw: float, pitch: float, roll: float) -> FloatArray:
     cy, sy = math.cos(yaw), math.sin(yaw)
     cp, sp = math.cos(pitch), math.sin(pitch)
@@ -176,7 +207,7 @@ def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
 
 
 def _xyzw(rot: FloatArray) -> tuple[float, float, float, float]:
-    w, x, y, z = matrix_to_quat(rot)
+    x, y, z, w = matrix_to_quaternion(rot)
     return (float(x), float(y), float(z), float(w))
 
 
@@ -233,7 +264,7 @@ def _spawn_pose(config: SimConfig, hmap: HeightMap, rock: RockShape, xy: FloatAr
     gx, gy = np.meshgrid(np.linspace(-r, r, 9), np.linspace(-r, r, 9))
     ground = hmap.height_at(xy[0] + gx, xy[1] + gy)
     z = float(ground.max()) - float(verts[:, 2].min()) + config.rocks.spawn_clearance_m
-    return np.array([xy[0], xy[1], z]), matrix_to_quat(rot)
+    return np.array([xy[0], xy[1], z]), matrix_to_quaternion(rot)
 
 
 def _interp_rows(t: FloatArray, tp: FloatArray, fp: FloatArray) -> FloatArray:
@@ -344,9 +375,6 @@ class _BasePath:
         xy = self.final_xy - remaining * self.forward
         return np.array([xy[0], xy[1], float(self.hmap.height_at(xy[0], xy[1]))])
 
-    def to_base(self, world_m: FloatArray, t_s: float) -> FloatArray:
-        return np.asarray((world_m - self.position(t_s)) @ self.rotation, dtype=np.float64)
-
 
 def _camera_in_base(config: SimConfig) -> tuple[FloatArray, FloatArray]:
     a = config.approach
@@ -381,7 +409,7 @@ def _smoothstep(x: FloatArray) -> FloatArray:
 
 
 def _assemble(config: SimConfig, seed: int, index: int, rock: RockShape, rock_class: RockClass,
-              wanted: TerrainClass, placement: _Placement, settle: Any, attempts: int, slope: float,
+              wanted: TerrainClass, placement: _Placement, settle: SettleResult, attempts: int, slope: float,
               frame: PushFrame, push_height: float, timeline: _Timeline, path: _BasePath,
               clouds: tuple[CloudFrame, ...], trace: PushTrace, rock_vertices_settled: FloatArray,
               extra: Mapping[str, Any], hmap: HeightMap) -> ExperimentResult:
@@ -460,10 +488,11 @@ def _vec(v: npt.ArrayLike, nd: int = 9) -> list[float]:
 
 
 def _truth(config: SimConfig, seed: int, index: int, rock: RockShape, rock_class: RockClass,
-           wanted: TerrainClass, terrain: TerrainClass, placement: _Placement, settle: Any, attempts: int,
-           slope: float, frame: PushFrame, push_height: float, timeline: _Timeline, trace: PushTrace,
-           phys_ns: npt.NDArray[np.int64], rock_vertices_settled: FloatArray, extra: Mapping[str, Any],
-           hmap: HeightMap, name: str, end_ns: int, base_final: FloatArray) -> dict[str, Any]:
+           wanted: TerrainClass, terrain: TerrainClass, placement: _Placement, settle: SettleResult,
+           attempts: int, slope: float, frame: PushFrame, push_height: float, timeline: _Timeline,
+           trace: PushTrace, phys_ns: npt.NDArray[np.int64], rock_vertices_settled: FloatArray,
+           extra: Mapping[str, Any], hmap: HeightMap, name: str, end_ns: int, base_final: FloatArray
+           ) -> dict[str, Any]:
     phys = config.physics
     arm = config.arm
     disp = trace.rock_m[-1] - trace.rock_m[0]
@@ -489,9 +518,9 @@ def _truth(config: SimConfig, seed: int, index: int, rock: RockShape, rock_class
         "rock_vertices_m": [_vec(v) for v in rock.vertices_m],
         "rock_faces": rock.faces.tolist(),
         "rock_position_m": _vec(settle.position_m),
-        "rock_quat_wxyz": _vec(settle.quat_wxyz),
+        "rock_quat_wxyz": _vec(mujoco_quat(settle.quat_xyzw)),
         "rock_final_position_m": _vec(trace.rock_m[-1]),
-        "rock_final_quat_wxyz": _vec(trace.rock_quat_wxyz[-1]),
+        "rock_final_quat_wxyz": _vec(mujoco_quat(trace.rock_quat_xyzw[-1])),
         "rock_bottom_z_m": _r(float(rock_vertices_settled[:, 2].min())),
         "settle_time_s": _r(settle.time_s, 4),
         "attempts": attempts,

@@ -1,4 +1,5 @@
-"""The predetermined push: where the arm's push frame goes and how the tool moves in it.
+"""The predetermined push: where the arm's push frame goes and how the tool moves in it (the
+simulator's push, and a replay's when the log has no end-effector trajectory).
 
 The push axis runs along the ground (the horizontal push heading projected onto the plane normal
 to the ground), through the rock's centre of mass at ``push_height_fraction`` of the rock's height
@@ -14,8 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.core import SimError
-from workbench.sim.config import ArmConfig
-from workbench.sim.twin import PushFrame, PushTwin
+from workbench.twin.config import ArmConfig
+from workbench.twin.pushtwin import PushFrame, PushTwin
 
 __all__ = ["coulomb_push_force_n", "plan_push_frame", "push_axis", "push_targets"]
 

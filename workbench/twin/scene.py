@@ -5,7 +5,7 @@ non-colliding triangle-mesh copy for ray casting, ten times faster to ray-cast, 
 :class:`PlaneGround` (an inclined plane, for physics checks and for twins fitted to a local plane).
 
 Heights never pass through MJCF ``elevation`` (listed top row first); ``hfield_data`` is written
-after compiling, bottom row first like :class:`~workbench.sim.terrain.HeightMap`, with the geom at
+after compiling, bottom row first like :class:`~workbench.twin.heightmap.HeightMap`, with the geom at
 z = Hmin and size[2] = Hmax - Hmin so world z equals the height map.
 """
 
@@ -21,9 +21,10 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.core import SimError, require
-from workbench.sim.config import ArmConfig, PhysicsConfig
-from workbench.sim.rock import RockShape
-from workbench.sim.terrain import HeightMap
+from workbench.twin.config import ArmConfig, PhysicsConfig
+from workbench.twin.heightmap import HeightMap
+from workbench.twin.quaternion import mujoco_quat
+from workbench.twin.rock import RockShape
 
 __all__ = ["RAY_GROUPS", "Ground", "HeightFieldGround", "PlaneGround", "build_model", "template_path"]
 
@@ -78,16 +79,16 @@ def _fmt(values: npt.ArrayLike) -> str:
 
 
 def _quat_z_to(normal: FloatArray) -> FloatArray:
-    """Unit quaternion (w, x, y, z) rotating +z onto ``normal``."""
+    """Quaternion (x, y, z, w) turning +z onto the unit ``normal`` by the shortest arc."""
     n = normal / np.linalg.norm(normal)
     z = np.array([0.0, 0.0, 1.0])
     axis = np.cross(z, n)
     s = float(np.linalg.norm(axis))
     c = float(np.dot(z, n))
     if s < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+        return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])
     angle = np.arctan2(s, c)
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis / s])
+    return np.concatenate([np.sin(angle / 2) * axis / s, [np.cos(angle / 2)]])
 
 
 def _terrain_msh(hmap: HeightMap) -> bytes:
@@ -120,7 +121,7 @@ def _ground_xml(ground: Ground) -> tuple[str, str, dict[str, bytes]]:
         return assets, geoms, {"terrain.msh": _terrain_msh(h)}
     quat = _quat_z_to(np.asarray(ground.normal, dtype=np.float64))
     geoms = (f'    <geom name="ground" type="plane" size="50 50 0.1" pos="{_fmt(ground.point_m)}" '
-             f'quat="{_fmt(quat)}" group="3" rgba="{GROUND_RGBA}"/>')
+             f'quat="{_fmt(mujoco_quat(quat))}" group="3" rgba="{GROUND_RGBA}"/>')
     return "", geoms, {}
 
 

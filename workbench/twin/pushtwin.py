@@ -2,7 +2,8 @@
 
 :class:`PushTwin` is a context manager around one compiled model and its data. It is shared by the
 campaign simulator and by replays of logged pushes (which drive the tool along a logged trajectory
-through :meth:`PushTwin.push`).
+through :meth:`PushTwin.push`). Quaternions in and out are ``(x, y, z, w)`` like everywhere in the
+workbench; MuJoCo's ``(w, x, y, z)`` stays inside (:mod:`workbench.twin.quaternion`).
 
 Friction is switched every step between ``mu_static`` and ``mu_kinetic`` with hysteresis on the
 rock's speed (TWIN.md: that, with the compliant pusher, gives the breakaway peak; MuJoCo itself has
@@ -19,11 +20,13 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.core import SimError, require
-from workbench.sim.config import ArmConfig, PhysicsConfig
-from workbench.sim.rock import RockShape
-from workbench.sim.scene import RAY_GROUPS, Ground, build_model
+from workbench.decode import matrix_to_quaternion
+from workbench.twin.config import ArmConfig, PhysicsConfig
+from workbench.twin.quaternion import from_mujoco_quat, mujoco_quat, mujoco_rotation
+from workbench.twin.rock import RockShape
+from workbench.twin.scene import RAY_GROUPS, Ground, build_model
 
-__all__ = ["PushFrame", "PushTrace", "PushTwin", "SettleResult", "matrix_to_quat", "quat_to_matrix"]
+__all__ = ["PushFrame", "PushTrace", "PushTwin", "SettleResult"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -31,46 +34,15 @@ FloatArray = npt.NDArray[np.float64]
 _DRIFT_WINDOW_S = 0.5
 
 
-def quat_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
-    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=np.float64) / np.linalg.norm(quat_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat(rot: npt.ArrayLike) -> FloatArray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix, with w >= 0."""
-    r = np.asarray(rot, dtype=np.float64)
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
-    out = np.asarray(q, dtype=np.float64)
-    out /= np.linalg.norm(out)
-    return out if out[0] >= 0 else -out
-
-
 @dataclass(frozen=True)
 class SettleResult:
     """Outcome of :meth:`PushTwin.settle`: whether the rock came to rest, after how long, and where
-    (body position (3,) and quaternion (w, x, y, z) in the world frame)."""
+    (body position (3,) and quaternion (x, y, z, w) in the world frame)."""
 
     settled: bool
     time_s: float
     position_m: FloatArray
-    quat_wxyz: FloatArray
+    quat_xyzw: FloatArray
 
 
 @dataclass(frozen=True)
@@ -86,13 +58,6 @@ class PushFrame:
     def push_axis(self) -> FloatArray:
         return np.asarray(self.rotation[:, 0], dtype=np.float64)
 
-    def to_world(self, local_m: npt.ArrayLike) -> FloatArray:
-        """Points (..., 3) in the push frame to the world frame."""
-        return np.asarray(np.asarray(local_m) @ self.rotation.T + self.origin_m, dtype=np.float64)
-
-    def to_local(self, world_m: npt.ArrayLike) -> FloatArray:
-        return np.asarray((np.asarray(world_m) - self.origin_m) @ self.rotation, dtype=np.float64)
-
 
 @dataclass(frozen=True)
 class PushTrace:
@@ -101,7 +66,7 @@ class PushTrace:
     ``time_s`` (k,) from the start of the push; ``force_n`` / ``torque_nm`` (k, 3): the F/T sensor
     on the tool in the push frame (force the arm exerts on the tool: + x while pushing; includes the
     tool's weight, so tare it); ``tool_m`` (k, 3) tool centre in the world; ``rock_m`` (k, 3) and
-    ``rock_quat_wxyz`` (k, 4) the rock's pose; ``actuator_force_n`` (k,) the push actuator's force;
+    ``rock_quat_xyzw`` (k, 4) the rock's pose; ``actuator_force_n`` (k,) the push actuator's force;
     ``sliding`` (k,) the friction state.
     """
 
@@ -110,7 +75,7 @@ class PushTrace:
     torque_nm: FloatArray
     tool_m: FloatArray
     rock_m: FloatArray
-    rock_quat_wxyz: FloatArray
+    rock_quat_xyzw: FloatArray
     actuator_force_n: FloatArray
     sliding: npt.NDArray[np.bool_]
 
@@ -167,9 +132,9 @@ class PushTwin:
     def _set_mu(self, mu: float) -> None:
         self.model.pair_friction[self._pair_ground, 0:2] = mu
 
-    def place_rock(self, position_m: npt.ArrayLike, quat_wxyz: npt.ArrayLike) -> None:
-        """Put the rock's body (its centroid) at ``position_m`` with orientation ``quat_wxyz``, at rest."""
-        q = np.asarray(quat_wxyz, dtype=np.float64)
+    def place_rock(self, position_m: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> None:
+        """Put the rock's body (its centroid) at ``position_m`` with orientation ``quat_xyzw``, at rest."""
+        q = mujoco_quat(quat_xyzw)
         self.data.qpos[self._rock_qpos: self._rock_qpos + 3] = np.asarray(position_m, dtype=np.float64)
         self.data.qpos[self._rock_qpos + 3: self._rock_qpos + 7] = q / np.linalg.norm(q)
         self.data.qvel[self._rock_qvel: self._rock_qvel + 6] = 0.0
@@ -177,15 +142,20 @@ class PushTwin:
         self._set_mu(self.physics.mu_static)
         self._mj.mj_forward(self.model, self.data)
 
-    def rock_pose(self) -> tuple[FloatArray, FloatArray]:
-        """(position (3,), quaternion (w, x, y, z)) of the rock's body in the world."""
+    def _rock_qpos_pose(self) -> tuple[FloatArray, FloatArray]:
+        """(position (3,), MuJoCo's quaternion (w, x, y, z)) of the rock's body: copies of ``qpos``."""
         q = self.data.qpos[self._rock_qpos: self._rock_qpos + 7]
         return np.array(q[:3], dtype=np.float64), np.array(q[3:], dtype=np.float64)
 
+    def rock_pose(self) -> tuple[FloatArray, FloatArray]:
+        """(position (3,), quaternion (x, y, z, w)) of the rock's body in the world."""
+        pos, quat = self._rock_qpos_pose()
+        return pos, from_mujoco_quat(quat)
+
     def rock_vertices_world(self) -> FloatArray:
         """The rock's hull vertices (n, 3) at its current pose."""
-        pos, quat = self.rock_pose()
-        return np.asarray(self.rock.vertices_m @ quat_to_matrix(quat).T + pos, dtype=np.float64)
+        pos, quat = self._rock_qpos_pose()
+        return np.asarray(self.rock.vertices_m @ mujoco_rotation(quat).T + pos, dtype=np.float64)
 
     def rock_speed(self) -> tuple[float, float]:
         """(|v| m/s, |w| rad/s) of the rock."""
@@ -205,7 +175,7 @@ class PushTwin:
         still = 0
         steps = 0
         settled = False
-        ref_pos, ref_quat = self.rock_pose()
+        ref_pos, ref_quat = self._rock_qpos_pose()
         ref_step = 0
         while steps < n_max:
             self._mj.mj_step(self.model, self.data, check_every)
@@ -221,7 +191,7 @@ class PushTwin:
             else:
                 still = 0
             if p.settle_drift_m > 0:
-                pos, quat = self.rock_pose()
+                pos, quat = self._rock_qpos_pose()
                 turn = 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(quat, ref_quat))))))
                 if float(np.linalg.norm(pos - ref_pos)) > p.settle_drift_m or turn > p.settle_drift_m / 0.1:
                     ref_pos, ref_quat, ref_step = pos, quat, steps
@@ -229,14 +199,14 @@ class PushTwin:
                     settled = True
                     break
         pos, quat = self.rock_pose()
-        return SettleResult(settled=settled, time_s=steps * dt, position_m=pos, quat_wxyz=quat)
+        return SettleResult(settled=settled, time_s=steps * dt, position_m=pos, quat_xyzw=quat)
 
     # -- arm --------------------------------------------------------------------------------------
     def place_arm(self, frame: PushFrame) -> None:
         """Move the arm's push frame (a mocap body) to ``frame``; the tool sits at its origin at rest."""
         self.frame = frame
         self.data.mocap_pos[0] = frame.origin_m
-        self.data.mocap_quat[0] = matrix_to_quat(frame.rotation)
+        self.data.mocap_quat[0] = mujoco_quat(matrix_to_quaternion(frame.rotation))
         # Start in static equilibrium (the tool's weight on the actuators' springs): no start transient.
         weight = frame.rotation.T @ (self.arm.tool_mass_kg * np.asarray(self.model.opt.gravity))
         gains = np.array([self.arm.kp_n_m, self.arm.hold_kp_n_m, self.arm.hold_kp_n_m])
@@ -244,9 +214,6 @@ class PushTwin:
         self.data.qvel[self._tool_qvel: self._tool_qvel + 3] = 0.0
         self.data.ctrl[:] = 0.0
         self._mj.mj_forward(self.model, self.data)
-
-    def tool_position(self) -> FloatArray:
-        return np.array(self.data.xpos[self._tool_body], dtype=np.float64)
 
     def push(self, targets_m: npt.ArrayLike, record_every: int = 2) -> PushTrace:
         """Drive the tool through ``targets_m`` (n_steps, 3): per-step position targets of the push,
@@ -304,7 +271,8 @@ class PushTwin:
         if not np.all(np.isfinite(out_f)):
             raise SimError(f"rock {self.rock.name!r}: the simulation diverged during the push")
         return PushTrace(time_s=out_t, force_n=out_f, torque_nm=out_tq, tool_m=out_tool, rock_m=out_rock,
-                         rock_quat_wxyz=out_quat, actuator_force_n=out_act, sliding=out_slide)
+                         rock_quat_xyzw=from_mujoco_quat(out_quat), actuator_force_n=out_act,
+                         sliding=out_slide)
 
     # -- rays -------------------------------------------------------------------------------------
     def cast_rays(self, origin_m: npt.ArrayLike, directions: npt.ArrayLike, cutoff_m: float

@@ -8,21 +8,18 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from workbench.sim import (
+from workbench.decode import matrix_to_quaternion
+from workbench.twin import (
     ArmConfig,
     PhysicsConfig,
     PlaneGround,
-    PushFrame,
     PushTwin,
     box_rock,
     coulomb_push_force_n,
-    make_rock,
-    matrix_to_quat,
     plan_push_frame,
     push_axis,
     push_targets,
 )
-from workbench.sim.config import STUDY_ROCKS, RockConfig
 
 BOX_HALF = (0.1, 0.1, 0.05)
 # A stiff arm without a force cap, to reach the plateau of heavy boxes within the push.
@@ -49,7 +46,7 @@ def push_box(mass_kg: float, mu: float, slope_rad: float, uphill: bool, downhill
     down = push_axis(downhill_heading_rad, normal)
     rotation = np.column_stack([down, np.cross(normal, down), normal])
     with PushTwin(ground, box_rock("box", BOX_HALF, mass_kg), physics, arm) as twin:
-        twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quat(rotation))
+        twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quaternion(rotation))
         settled = twin.settle(timeout_s=1.0).settled
         heading = downhill_heading_rad + (math.pi if uphill else 0.0)
         frame, _ = plan_push_frame(twin, heading, normal, arm)
@@ -106,26 +103,6 @@ def test_the_breakaway_peak_follows_static_and_the_plateau_kinetic_friction() ->
     assert got.peak_n > got.plateau_n
 
 
-@pytest.mark.parametrize("rock", [STUDY_ROCKS[0], STUDY_ROCKS[3], STUDY_ROCKS[5]], ids=lambda r: r.name)
-def test_a_rock_at_rest_on_a_slope_creeps_less_than_1p5_mm_in_5_s(rock: object) -> None:
-    slope = math.radians(14)
-    ground = PlaneGround.inclined(slope)
-    normal = np.asarray(ground.normal)
-    shape = make_rock(rock, RockConfig(), np.random.default_rng(1))  # type: ignore[arg-type]
-    down = push_axis(0.0, normal)
-    rotation = np.column_stack([down, np.cross(normal, down), normal])
-    lift = -float((shape.vertices_m @ np.array([0.0, 0.0, 1.0])).min()) + 0.001
-    with PushTwin(ground, shape, PhysicsConfig(), ArmConfig()) as twin:
-        twin.place_rock(normal * lift, matrix_to_quat(rotation))
-        assert twin.settle().settled
-        start, _ = twin.rock_pose()
-        # The arm is parked far away; 5 s of physics with the rock left alone.
-        twin.place_arm(PushFrame(origin_m=np.array([0.0, 0.0, 50.0]), rotation=np.eye(3)))
-        twin.push(np.zeros((5000, 3)), record_every=100)
-        end, _ = twin.rock_pose()
-    assert np.linalg.norm(end - start) < 0.0015
-
-
 MASSES = (0.5, 0.78, 1.2, 5.12, 8.85)
 LIMIT_CASES = [(m, mu, deg) for m in MASSES for mu in (0.4, 0.6, 0.8)
                for deg in (-15.0, -8.0, 0.0, 8.0, 15.0)]
@@ -157,7 +134,7 @@ def test_a_box_sliding_down_a_steep_slope_never_counts_as_settled(drift_m: float
     down = push_axis(0.0, normal)
     rotation = np.column_stack([down, np.cross(normal, down), normal])
     with PushTwin(ground, box_rock("box", BOX_HALF, 2.0), physics, STIFF_ARM) as twin:
-        twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quat(rotation))
+        twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quaternion(rotation))
         assert not twin.settle(timeout_s=1.0).settled
 
 
@@ -170,7 +147,7 @@ def test_with_the_drift_test_a_box_at_rest_settles_as_before() -> None:
     for drift_m in (0.0, 0.0005):
         physics = PhysicsConfig(settle_drift_m=drift_m)
         with PushTwin(ground, box_rock("box", BOX_HALF, 2.0), physics, STIFF_ARM) as twin:
-            twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quat(rotation))
+            twin.place_rock(normal * (BOX_HALF[2] + 0.0005), matrix_to_quaternion(rotation))
             result = twin.settle(timeout_s=2.0)
             assert result.settled
             times.append(result.time_s)
