@@ -1,7 +1,8 @@
 """The report context: plain data (numbers and small tables) built once, rendered to HTML and PDF.
 
-The app queries the store and fills a :class:`ReportContext`; the renderers never see the store, so
-the HTML, the PDF, the figure files and the CSV files all show the same numbers.
+The app queries the store and the section functions compute the sections of a :class:`ReportContext`
+from the tables it hands them; the renderers never see the store, so the HTML, the PDF, the figure
+files and the CSV files all show the same numbers.
 """
 
 from __future__ import annotations
@@ -123,9 +124,6 @@ class Section:
             if t.name == name:
                 return t
         raise ReportError(f"section {self.key!r} has no table {name!r}")
-
-    def has_table(self, name: str) -> bool:
-        return any(t.name == name for t in self.tables)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,283 @@
+"""The report's queries: the tables each report section is computed from, read from a store
+connection on which the selected runs are registered as the table ``sel`` (column ``run_id``).
+
+Every value put into the SQL goes through :func:`~workbench.store.sql_string` /
+:func:`~workbench.store.sql_list`; the sections themselves are computed in :mod:`workbench.report`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Final
+
+import numpy as np
+
+from workbench.analysis import PushabilityModel, build_dataset, resolve_features_hash
+from workbench.app.model import ModelSetup
+from workbench.core import AnalysisError, UsageError, WorkbenchError, config_from_mapping, config_hash
+from workbench.report import QualityInputs, StageOutputs
+from workbench.store import Store, sql_list, sql_string
+
+if TYPE_CHECKING:
+    import duckdb
+
+__all__ = [
+    "campaign_rows",
+    "features_hash",
+    "force_samples",
+    "has_labels",
+    "push_hash",
+    "quality_inputs",
+    "replay_rows",
+    "replay_samples",
+    "rows",
+    "run_f_max",
+    "run_frames",
+    "run_totals",
+    "runs_with_events",
+    "select_runs",
+    "stage_outputs",
+    "target_rows",
+    "trace_events",
+    "vpp_per_run",
+    "vpp_rows",
+    "wrench_runs",
+]
+
+Rows = list[dict[str, Any]]
+
+SEL: Final = "run_id IN (SELECT run_id FROM sel)"
+"""The condition that keeps the selected runs."""
+
+_TARGETS: Final = f"""WITH t AS (
+      SELECT *, row_number() OVER (PARTITION BY run_id, topic, frame_index ORDER BY obstacle) AS k
+      FROM obstacles WHERE {SEL} AND is_target AND config_hash = {{features_hash}})"""
+"""The selected runs' target obstacle rows (``k = 1``: the first target of a frame) under a config."""
+
+_TARGET_COLUMNS: Final = {"theta_rad", "volume_m3"}
+_LABEL_KEYS: Final = {"terrain", "rock"}
+
+
+def rows(con: duckdb.DuckDBPyConnection, sql: str) -> Rows:
+    """The result of ``sql`` as a list of dicts."""
+    result: Rows = con.sql(sql).to_arrow_table().to_pylist()
+    return result
+
+
+def select_runs(
+    con: duckdb.DuckDBPyConnection, store: Store, run_ids: Sequence[str], where: str | None
+) -> list[str]:
+    """The run ids of the store (sorted) among ``run_ids`` (all when empty) whose runs row and labels
+    meet the SQL condition ``where`` (on ``runs r`` joined with ``labels l``; None: all)."""
+    import duckdb
+
+    all_ids = [str(r[0]) for r in con.execute("SELECT run_id FROM runs ORDER BY run_id").fetchall()]
+    ids = all_ids
+    if run_ids:
+        missing = [r for r in run_ids if r not in set(all_ids)]
+        if missing:
+            raise UsageError(f"no run {missing[0]!r} in the store at {store.root}")
+        ids = [r for r in all_ids if r in set(run_ids)]
+    if where:
+        from workbench.store import check_read_only
+
+        check_read_only(con, f"SELECT 1 WHERE ({where})")  # a condition, not a way to run statements
+        try:
+            found = {
+                str(r[0])
+                for r in con.execute(
+                    f"SELECT r.run_id FROM runs r LEFT JOIN labels l USING (run_id) WHERE {where}"
+                ).fetchall()
+            }
+        except duckdb.Error as err:
+            raise UsageError(
+                f"--where {where!r} is not a valid condition on runs r and labels l "
+                f"({str(err).splitlines()[0]})"
+            ) from err
+        ids = [r for r in ids if r in found]
+    return ids
+
+
+def push_hash(con: duckdb.DuckDBPyConnection, model: PushabilityModel | None) -> str | None:
+    """The model's push config, else the one most runs have push events under (None: no events)."""
+    if model is not None:
+        return model.push_hash
+    found = con.execute(
+        "SELECT config_hash, count(DISTINCT run_id) AS n FROM push_events GROUP BY 1 "
+        "ORDER BY n DESC, 1 LIMIT 1"
+    ).fetchall()
+    return str(found[0][0]) if found else None
+
+
+def features_hash(con: duckdb.DuckDBPyConnection, model: PushabilityModel | None) -> str | None:
+    """The model's feature config, else the store's (None: no features)."""
+    if model is not None:
+        return model.features_hash
+    try:
+        return resolve_features_hash(con, None)
+    except AnalysisError:
+        return None
+
+
+def run_totals(con: duckdb.DuckDBPyConnection) -> tuple[int, int]:
+    """Selected runs and the sum of their ``n_frames``."""
+    total = rows(con, f"SELECT count(*) AS n, coalesce(sum(n_frames), 0) AS f FROM runs WHERE {SEL}")[0]
+    return int(total["n"]), int(total["f"])
+
+
+def campaign_rows(con: duckdb.DuckDBPyConnection) -> tuple[Rows, Rows, Rows, Rows]:
+    """The campaign section's tables (see :func:`~workbench.report.campaign_section`)."""
+    by = rows(con, f"""SELECT coalesce(l.terrain, '(unset)') AS terrain, coalesce(l.rock, '(unset)') AS rock,
+        count(*) AS n_runs, CAST(sum(r.n_frames) AS BIGINT) AS n_frames
+        FROM runs r LEFT JOIN labels l USING (run_id) WHERE r.{SEL} GROUP BY ALL ORDER BY 1, 2""")
+    status = rows(con, f"""SELECT CASE WHEN l.run_id IS NULL THEN 'unlabelled' WHEN NOT l.valid THEN 'invalid'
+        ELSE 'labelled' END AS status, count(*) AS n_runs FROM runs r LEFT JOIN labels l USING (run_id)
+        WHERE r.{SEL} GROUP BY ALL""")
+    health = rows(con, f"""SELECT health, count(*) AS n_runs, CAST(sum(n_messages_read) AS BIGINT) AS
+        n_messages_read, CAST(sum(n_messages_announced) AS BIGINT) AS n_messages_announced,
+        count(n_messages_announced) AS n_runs_announcing FROM runs WHERE {SEL} GROUP BY ALL ORDER BY 1""")
+    configs = rows(con, f"""SELECT coalesce(features_config_hash, '(none)') AS features_config_hash,
+        count(*) AS n_runs FROM runs WHERE {SEL} GROUP BY ALL ORDER BY 2 DESC, 1""")
+    return by, status, health, configs
+
+
+def run_f_max(con: duckdb.DuckDBPyConnection, push: str | None) -> Rows:
+    """Each selected run's f_max (max over its push events under ``push`` inside the labelled
+    window) and labels: ``run_id``, ``terrain``, ``rock``, ``valid``, ``f_max_n``."""
+    if push is None:
+        return []
+    return rows(con, f"""SELECT e.run_id, l.terrain, l.rock, coalesce(l.valid, true) AS valid,
+        max(e.f_max_n) AS f_max_n FROM push_events e LEFT JOIN labels l USING (run_id)
+        WHERE e.{SEL} AND e.config_hash = {sql_string(push)}
+          AND (l.window_start_ns IS NULL OR e.peak_ns >= l.window_start_ns)
+          AND (l.window_end_ns IS NULL OR e.peak_ns <= l.window_end_ns)
+        GROUP BY ALL ORDER BY e.run_id""")
+
+
+def has_labels(con: duckdb.DuckDBPyConnection) -> bool:
+    """Whether any selected run has a label."""
+    return bool(rows(con, f"SELECT count(*) AS n FROM labels WHERE {SEL}")[0]["n"])
+
+
+def run_frames(con: duckdb.DuckDBPyConnection) -> dict[str, int | None]:
+    """Selected run id -> ``runs.n_frames``."""
+    found = rows(con, f"SELECT run_id, n_frames FROM runs WHERE {SEL}")
+    return {str(r["run_id"]): r["n_frames"] for r in found}
+
+
+def target_rows(con: duckdb.DuckDBPyConnection, features: str, column: str, key: str) -> Rows:
+    """The target obstacle's ``column`` (``value``) and the run's label ``key`` (``grp``) per frame of
+    the valid selected runs with that label, in run order (start, then run id, topic, frame)."""
+    if column not in _TARGET_COLUMNS or key not in _LABEL_KEYS:
+        raise ValueError(f"no target column {column!r} or label {key!r}")
+    return rows(con, _TARGETS.format(features_hash=sql_string(features)) + f"""
+        SELECT t.run_id, t.frame_index, t.{column} AS value, l.{key} AS grp
+        FROM t JOIN labels l USING (run_id) JOIN runs r USING (run_id)
+        WHERE t.k = 1 AND l.valid AND l.{key} IS NOT NULL
+        ORDER BY l.{key}, r.start_ns, t.run_id, t.topic, t.frame_index""")
+
+
+def vpp_rows(con: duckdb.DuckDBPyConnection, features: str) -> Rows:
+    """Target frames per VPP class, terrain and rock (see :func:`~workbench.report.vpp_section`)."""
+    return rows(con, _TARGETS.format(features_hash=sql_string(features)) + """
+        SELECT coalesce(l.terrain, '(unset)') AS terrain, coalesce(l.rock, '(unset)') AS rock,
+          count(*) FILTER (WHERE vpp_class = 'S') AS S, count(*) FILTER (WHERE vpp_class = 'P') AS P,
+          count(*) FILTER (WHERE vpp_class = 'O') AS O, count(DISTINCT t.run_id) AS n_runs
+        FROM t LEFT JOIN labels l USING (run_id) WHERE t.k = 1 GROUP BY ALL ORDER BY 1, 2""")
+
+
+def vpp_per_run(con: duckdb.DuckDBPyConnection, features: str) -> Rows:
+    """Target frames per run and VPP class: ``run_id``, ``vpp_class``, ``n``."""
+    return rows(con, _TARGETS.format(features_hash=sql_string(features)) + """
+        SELECT run_id, vpp_class, count(*) AS n FROM t WHERE k = 1 GROUP BY ALL ORDER BY 1, 2""")
+
+
+def wrench_runs(con: duckdb.DuckDBPyConnection) -> list[str]:
+    """The selected runs with wrench samples, by run id."""
+    found = rows(con, f"SELECT DISTINCT run_id FROM wrench WHERE {SEL} ORDER BY 1")
+    return [str(r["run_id"]) for r in found]
+
+
+def runs_with_events(con: duckdb.DuckDBPyConnection, push: str | None) -> set[str]:
+    """The selected runs with push events under ``push``."""
+    if push is None:
+        return set()
+    found = rows(
+        con, f"SELECT DISTINCT run_id FROM push_events WHERE {SEL} AND config_hash = {sql_string(push)}"
+    )
+    return {str(r["run_id"]) for r in found}
+
+
+def force_samples(
+    con: duckdb.DuckDBPyConnection, run_ids: Sequence[str]
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Run id -> the stamps (ns) and force magnitudes |F| (N) of its wrench samples, by topic and
+    time, for each of ``run_ids``."""
+    data = con.sql(f"""SELECT run_id, stamp_ns, sqrt(fx * fx + fy * fy + fz * fz) AS f FROM wrench
+        WHERE run_id IN ({sql_list(run_ids)}) ORDER BY run_id, topic, stamp_ns""").to_arrow_table()
+    run_col = np.asarray(data.column("run_id").to_pylist(), dtype=object)
+    stamps = data.column("stamp_ns").to_numpy()
+    force = data.column("f").to_numpy()
+    return {run: (stamps[run_col == run], force[run_col == run]) for run in run_ids}
+
+
+def trace_events(con: duckdb.DuckDBPyConnection, run_ids: Sequence[str], push: str | None) -> Rows:
+    """The push events under ``push`` of ``run_ids``, by run and event."""
+    return rows(con, f"""SELECT run_id, event, onset_ns, peak_ns, end_ns, f_max_n FROM push_events
+        WHERE run_id IN ({sql_list(run_ids)}) AND config_hash = {sql_string(push or "")}
+        ORDER BY run_id, event""")
+
+
+def replay_rows(con: duckdb.DuckDBPyConnection) -> Rows:
+    """The selected runs' replays, by run and parameters."""
+    return rows(con, f"""SELECT run_id, params_hash, twin_source, status, message, rmse_n, rmse_50ms_n, nrmse,
+        peak_error_n, plateau_error_n, lag_s, moved_log, moved_sim, mass_kg, mu FROM replays
+        WHERE {SEL} ORDER BY run_id, params_hash""")
+
+
+def replay_samples(con: duckdb.DuckDBPyConnection, chosen: Sequence[tuple[str, str]]) -> dict[str, Rows]:
+    """Run id -> the samples (``stamp_ns``, ``f_log_n``, ``f_sim_n``, in time order) of its chosen
+    replay ``(run_id, params_hash)``."""
+    if not chosen:
+        return {}
+    cond = " OR ".join(f"(run_id = {sql_string(a)} AND params_hash = {sql_string(b)})" for a, b in chosen)
+    found: dict[str, Rows] = {}
+    for r in rows(con, f"SELECT run_id, stamp_ns, f_log_n, f_sim_n FROM replay_traces WHERE {cond} "
+                       "ORDER BY run_id, stamp_ns"):
+        found.setdefault(str(r["run_id"]), []).append(r)
+    return found
+
+
+def quality_inputs(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> QualityInputs | None:
+    """The model's fit config and its dataset rebuilt on ``run_ids``; None when the model's push
+    config does not reproduce its push hash (a model of another workbench)."""
+    setup = config_from_mapping(ModelSetup, dict(model.config), where="the model file's config")
+    if config_hash(setup.dataset.push) != model.push_hash:
+        return None
+    dataset = build_dataset(store, setup.dataset, run_ids=tuple(run_ids))
+    return QualityInputs(setup.model, dataset.table, dataset.n_runs)
+
+
+def stage_outputs(
+    con: duckdb.DuckDBPyConnection, store: Store, model: PushabilityModel | None, push: str | None,
+    features: str | None,
+) -> StageOutputs:
+    """What the stages after ingest left for the selected runs (see
+    :class:`~workbench.report.StageOutputs`): what could be read before a missing table stops it."""
+    import duckdb
+
+    found: dict[str, Any] = {"fit_skipped": dict(model.skipped_runs) if model is not None else {},
+                             "push_hash": push, "features_hash": features}
+    try:
+        if push is not None:
+            found["push_done"] = set(store.run_ids(push))
+            found["with_force"] = [str(r["run_id"]) for r in rows(
+                con, f"SELECT run_id FROM runs WHERE {SEL} AND n_wrench > 0 ORDER BY run_id")]
+        if features is not None:
+            found["features_done"] = set(store.run_ids(features))
+        found["failed_replays"] = [(str(r["run_id"]), str(r["message"])) for r in rows(
+            con, f"SELECT run_id, message FROM replays WHERE {SEL} AND status = 'failed' "
+                 "ORDER BY run_id, params_hash")]
+    except (WorkbenchError, duckdb.Error):
+        pass  # a store without one of these tables has nothing of that stage (or later ones) to report
+    return StageOutputs(**found)
