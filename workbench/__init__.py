@@ -2,7 +2,7 @@
 
 Layers (each imports only from the layers below it)::
 
-    cli -> app -> report | label | replay | sim -> analysis
+    cli -> app -> report | label | replay | sim -> twin -> analysis
         -> store -> features -> decode -> io -> core
 """
 

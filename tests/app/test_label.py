@@ -12,6 +12,8 @@ from workbench.app.ingest import ingest
 from workbench.app.label import (
     SetRequest,
     default_author,
+    export_labels,
+    export_labels_to,
     import_labels,
     label_history,
     labels_from_names,
@@ -138,3 +140,14 @@ def test_the_author_comes_from_workbench_author(monkeypatch: pytest.MonkeyPatch)
     assert default_author() == "field-team"
     monkeypatch.delenv("WORKBENCH_AUTHOR")
     assert default_author()
+
+
+def test_labels_are_exported_to_a_file_in_one_step_or_not_at_all(store: Path, tmp_path: Path) -> None:
+    set_labels(store, SetRequest("flat_rockA_run001", terrain="flat"), author="ana")
+    out = tmp_path / "labels.csv"
+    out.write_text("the previous export\n", encoding="utf-8")
+    assert export_labels_to(store, out) == 3
+    assert out.read_text(encoding="utf-8") == export_labels(store)[0]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".labels.csv")] == []  # no temp file left
+    with pytest.raises(UsageError, match=r"cannot write .*nowhere"):
+        export_labels_to(store, tmp_path / "nowhere" / "labels.csv", "json")

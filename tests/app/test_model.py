@@ -25,7 +25,15 @@ from pushdata import (
 )
 
 from workbench.analysis import DatasetConfig, FitConfig, load_model
-from workbench.app.model import ModelSetup, fit_model, load_model_configs, make_dataset, predict
+from workbench.app.model import (
+    ModelSetup,
+    collinearity_note,
+    fit_model,
+    load_model_configs,
+    make_dataset,
+    predict,
+    prepare_dataset,
+)
 from workbench.app.push import compute_push_events
 from workbench.cli.cmd_model import register
 from workbench.core.errors import AnalysisError, UsageError
@@ -115,6 +123,59 @@ def test_predict_needs_something_to_score_and_refuses_other_feature_configs(camp
     store.delete_run(other_ids[0], FEATURES_HASH)
     with pytest.raises(AnalysisError, match="computed with feature config '1111111111111111'"):
         predict(other, tmp_path / "m.pkl", run_ids=[other_ids[0]], store_predictions=False)
+
+
+def test_runs_with_and_without_a_target_are_scored_together(campaign_store, tmp_path: Path) -> None:
+    # A run with nothing to score used to give a table of another schema, and concatenating it with
+    # the scored runs' rows raised ArrowInvalid (a traceback from `workbench predict --runs A B`).
+    root, _ids, _f = campaign_store
+    fit_model(root, ModelSetup(model=FitConfig(cv_folds=0)), tmp_path / "m.pkl")
+    store, mixed = store_campaign(tmp_path / "mixed", linear_campaign(3, 2, seed=6))
+    store.delete_run(mixed[0], FEATURES_HASH)
+    for keep in (False, True):
+        res = predict(tmp_path / "mixed", tmp_path / "m.pkl", run_ids=mixed, store_predictions=keep)
+        assert res.table.num_rows == 4
+        assert sorted(set(res.table.column("run_id").to_pylist())) == sorted(mixed[1:])
+        assert any(mixed[0] in n and "no target obstacle" in n for n in res.notes)
+
+
+def test_prepare_dataset_writes_the_table_and_summarises_it_per_run(campaign_store, tmp_path: Path) -> None:
+    root, ids, _f = campaign_store
+    out = tmp_path / "ds.json"
+    res = prepare_dataset(root, out=out, fmt="json")
+    assert len(json.loads(out.read_text())) == 72
+    doc = res.as_dict()
+    assert (doc["n_rows"], doc["n_runs"], doc["out"], doc["skipped"]) == (72, 24, str(out), [])
+    assert {"features_hash", "push_hash", "labels_view", "dropped"} <= set(doc)
+    per_run = res.per_run()
+    assert per_run.column_names == ["run_id", "terrain", "rock", "outcome", "f_max_n", "frames"]
+    assert per_run.column("run_id").to_pylist() == sorted(ids)
+    assert set(per_run.column("frames").to_pylist()) == {3}
+    assert prepare_dataset(root).as_dict()["out"] is None
+
+
+def test_the_fit_and_predict_results_are_plain_json_documents(campaign_store, tmp_path: Path) -> None:
+    root, ids, _f = campaign_store
+    fit = fit_model(root, ModelSetup(model=FitConfig(cv_folds=0)), tmp_path / "m.pkl")
+    doc = json.loads(json.dumps(fit.as_dict()))
+    assert (doc["model"], doc["model_id"]) == (str(tmp_path / "m.pkl"), fit.model.model_id)
+    assert doc["skipped"] == []
+    assert doc["split"] == "run"
+    pred = json.loads(json.dumps(predict(root, tmp_path / "m.pkl", run_ids=ids[:1],
+                                         store_predictions=False).as_dict(), allow_nan=False))
+    assert (pred["model_id"], pred["run_ids"], pred["skipped"]) == (fit.model.model_id, ids[:1], [])
+    assert len(pred["predictions"]) == 3
+
+
+def test_the_collinearity_note_names_the_features_whose_signs_mean_nothing_alone() -> None:
+    coefs = {"cx": {"coef": 0.5, "vif": 1.2}, "dx": {"coef": 6.4, "vif": 31.0},
+             "volume_m3": {"coef": -9.2, "vif": 1e15}, "old_model": {"coef": 1.0, "vif": None}}
+    note = collinearity_note(coefs)
+    assert "dx 31" in note
+    assert "volume_m3 inf" in note  # exactly collinear (stored as 1e15: JSON has no inf)
+    assert "cx" not in note
+    assert "old_model" not in note
+    assert collinearity_note({"cx": {"coef": 0.5, "vif": 1.2}}) == ""
 
 
 def test_configs_load_from_one_toml_file(tmp_path: Path) -> None:

@@ -130,6 +130,19 @@ def test_info_describes_topics_and_counts(bags: Path) -> None:
     assert obj["format"] == "ros1"
 
 
+def test_info_names_an_unreadable_bag_in_one_line_and_still_describes_the_others(bags: Path) -> None:
+    (bags / "broken.bag").write_bytes(b"this is not a bag at all")
+    res = run("info", str(bags))
+    assert res.returncode == 1
+    [failed] = res.stderr.splitlines()
+    assert failed.startswith("FAILED")
+    assert "broken.bag" in failed
+    assert res.stdout.count("path:") == 2
+    as_json = run("info", str(bags), "--json")
+    assert as_json.returncode == 1
+    assert [Path(o["path"]).name for o in json.loads(as_json.stdout)] == ["a.bag", "b.mcap"]
+
+
 def test_a_bad_feature_parameter_is_named_with_its_allowed_range(tmp_path: Path, bags: Path) -> None:
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[features.cluster]\neps_m = -1.0\n")
@@ -156,19 +169,6 @@ def test_features_command_computes_features_for_runs_ingested_without_them(
     bad = run("features", "--store", str(store), "--profile", "nope")
     assert bad.returncode == 2
     assert "study-code" in bad.stderr
-
-
-def test_fit_output_names_the_collinear_features_whose_signs_mean_nothing_alone() -> None:
-    from workbench.cli.cmd_model import collinearity_note
-
-    coefs = {"cx": {"coef": 0.5, "vif": 1.2}, "dx": {"coef": 6.4, "vif": 31.0},
-             "volume_m3": {"coef": -9.2, "vif": 1e15}, "old_model": {"coef": 1.0, "vif": None}}
-    note = collinearity_note(coefs)
-    assert "dx 31" in note
-    assert "volume_m3 inf" in note  # exactly collinear (stored as 1e15: JSON has no inf)
-    assert "cx" not in note
-    assert "old_model" not in note
-    assert collinearity_note({"cx": {"coef": 0.5, "vif": 1.2}}) == ""
 
 
 USAGE_ERRORS = {

@@ -1,14 +1,22 @@
-"""The info use case: what a bag holds, like ``rosbag info``, without touching any store."""
+"""The info use case: what a bag holds, like ``rosbag info``, without touching any store.
+
+:func:`bag_info` describes one bag; :func:`describe_bags` every bag found under some paths, where
+a bag that cannot be read is a :class:`BagFailure` (its message) and the others are still described.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+from workbench.app.outcome import Outcome
+from workbench.core import WorkbenchError
 from workbench.decode import MessageTypes
-from workbench.io import BagSummary, open_bag
+from workbench.io import BagSummary, find_bags, open_bag
 
-__all__ = ["BagInfo", "TopicInfo", "bag_info"]
+__all__ = ["BagFailure", "BagInfo", "BagsReport", "TopicInfo", "bag_info", "describe_bags"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +48,46 @@ class BagInfo:
         if s.start_ns is None or s.end_ns is None:
             return 0.0
         return (s.end_ns - s.start_ns) / 1e9
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (the objects of ``workbench info --json``)."""
+        s = self.summary
+        return {
+            "path": str(s.path), "format": s.format, "storage": s.storage, "compression": s.compression,
+            "size_bytes": s.size_bytes, "start_ns": s.start_ns, "end_ns": s.end_ns,
+            "duration_s": self.duration_s, "n_messages": self.n_messages, "n_announced": s.n_announced,
+            "health": self.health, "warnings": list(self.warnings),
+            "topics": [{"topic": t.topic, "msgtype": t.msgtype, "n_messages": t.n_messages,
+                        "rate_hz": t.rate_hz, "connections": t.n_connections, "decodable": t.decodable,
+                        "note": t.note} for t in self.topics],
+        }
+
+
+@dataclass(frozen=True)
+class BagFailure:
+    """A bag that could not be described, and why."""
+
+    path: Path
+    message: str
+
+
+@dataclass(frozen=True)
+class BagsReport:
+    """Every bag found, described or failed, in the order found."""
+
+    entries: tuple[BagInfo | BagFailure, ...]
+
+    @property
+    def infos(self) -> tuple[BagInfo, ...]:
+        """The bags that could be described."""
+        return tuple(e for e in self.entries if isinstance(e, BagInfo))
+
+    @property
+    def outcome(self) -> Outcome:
+        """``failed`` when a bag could not be read, ``partial`` when one is damaged, else ``ok``."""
+        if any(isinstance(e, BagFailure) for e in self.entries):
+            return "failed"
+        return "partial" if any(e.health == "damaged" for e in self.infos) else "ok"
 
 
 def bag_info(path: Path, *, count: bool = True) -> BagInfo:
@@ -77,3 +125,20 @@ def bag_info(path: Path, *, count: bool = True) -> BagInfo:
         status = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
         return BagInfo(reader.summary, tuple(infos), sum(counts.values()), status,
                        tuple(health.warnings))
+
+
+def describe_bags(paths: Sequence[Path], *, count: bool = True,
+                  on_bag: Callable[[BagInfo | BagFailure], None] | None = None) -> BagsReport:
+    """Describe every bag found under ``paths`` (see :func:`workbench.io.find_bags`); ``on_bag`` hears
+    each as it is done. One bag's :class:`~workbench.core.WorkbenchError` costs that bag only."""
+    entries: list[BagInfo | BagFailure] = []
+    for bag in find_bags(list(paths)):
+        entry: BagInfo | BagFailure
+        try:
+            entry = bag_info(bag, count=count)
+        except WorkbenchError as err:
+            entry = BagFailure(bag, str(err))
+        entries.append(entry)
+        if on_bag is not None:
+            on_bag(entry)
+    return BagsReport(tuple(entries))

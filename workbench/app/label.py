@@ -33,7 +33,7 @@ from workbench.label import (
     read_label_csv,
     write_label_csv,
 )
-from workbench.store import Label, LabelEvent, LabelValue, Store
+from workbench.store import Label, LabelEvent, LabelValue, Store, write_text_atomic
 
 __all__ = [
     "ChangeReport",
@@ -42,6 +42,7 @@ __all__ = [
     "default_author",
     "event_record",
     "export_labels",
+    "export_labels_to",
     "import_labels",
     "label_history",
     "labels_from_names",
@@ -280,6 +281,17 @@ def export_labels(store_root: Path, fmt: ExportKind = "csv") -> tuple[str, int]:
     if fmt == "json":
         return json.dumps(rows, indent=1) + "\n", len(rows)
     return write_label_csv(rows), len(rows)
+
+
+def export_labels_to(store_root: Path, out: Path, fmt: ExportKind = "csv") -> int:
+    """Write :func:`export_labels`'s text to ``out`` atomically (a reader sees the old file or the new
+    one); the number of runs. A :class:`UsageError` when ``out`` cannot be written."""
+    text, n = export_labels(store_root, fmt)
+    try:
+        write_text_atomic(out, text)
+    except OSError as err:
+        raise UsageError(f"cannot write {out} ({err.strerror})") from err
+    return n
 
 
 def labels_from_names(store_root: Path, pattern: str, *, author: str, config: Path | None = None,

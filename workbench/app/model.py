@@ -1,7 +1,8 @@
 """The dataset, fit and predict use cases.
 
 * :func:`make_dataset`: compute the push events the dataset needs (runs not done yet with its push
-  config), then build the training table from the store.
+  config), then build the training table from the store; :func:`prepare_dataset` also writes it to
+  a file and summarises it per run.
 * :func:`fit_model`: build the dataset, fit and evaluate (both splits, grouped CV), save the model
   with its provenance (configs, store snapshot, package versions, metrics, runs left out).
 * :func:`predict`: ingest new bags if given, then score every frame's target obstacle of the runs
@@ -13,7 +14,8 @@ named with the reason in the result's ``skipped`` (and in the model file's ``ski
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -22,13 +24,16 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from workbench.analysis import (
+    VIF_COLLINEAR,
     Dataset,
     DatasetConfig,
+    DatasetFormat,
     Evaluation,
     FitConfig,
     PushabilityModel,
     build_dataset,
     check_features,
+    export_dataset,
     fit_and_evaluate,
     frames_for_prediction,
     load_model,
@@ -36,19 +41,17 @@ from workbench.analysis import (
     predict_frames,
     save_model,
 )
-from workbench.app.config import IngestConfig
+from workbench.app.config import DEFAULT_MODEL, IngestConfig
 from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.ingest import IngestResult, ingest
 from workbench.app.provenance import package_versions
 from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
 from workbench.core import AnalysisError, UsageError, config_hash, config_to_dict, load_config
-from workbench.store import TABLES, Store
+from workbench.store import TABLES, Store, sql_list
 
-__all__ = ["DEFAULT_MODEL", "FitResult", "ModelSetup", "PredictResult", "fit_model", "load_model_configs",
-           "make_dataset", "predict", "skipped_dataset_runs"]
-
-DEFAULT_MODEL = Path("pushability-model.pkl")
-"""Model file used when ``--out`` / ``--model`` are not given."""
+__all__ = ["DEFAULT_MODEL", "DatasetResult", "FitResult", "ModelSetup", "PredictResult", "collinearity_note",
+           "fit_model", "load_model_configs", "make_dataset", "predict", "prepare_dataset",
+           "skipped_dataset_runs"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,51 @@ def skipped_dataset_runs(dataset: Dataset, stage: str = "dataset") -> tuple[Skip
 
 
 @dataclass(frozen=True)
+class DatasetResult:
+    """What ``workbench dataset`` made: the training table and the file it was written to (if any)."""
+
+    dataset: Dataset
+    out: Path | None = None
+
+    @property
+    def skipped(self) -> tuple[SkippedRun, ...]:
+        """Runs left out because a stage failed on them, with the reason."""
+        return skipped_dataset_runs(self.dataset)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The summary as plain data: counts, config hashes, the labels view, the file, runs left out."""
+        ds = self.dataset
+        return {"n_rows": ds.n_rows, "n_runs": ds.n_runs, "features_hash": ds.features_hash,
+                "push_hash": ds.push_hash, "labels_view": ds.labels_view,
+                "out": str(self.out) if self.out else None,
+                "dropped": {k: list(v) for k, v in ds.dropped.items()},
+                "skipped": [s.as_dict() for s in self.skipped]}
+
+    def per_run(self) -> pa.Table:
+        """One row per run: run_id, terrain, rock, outcome, f_max_n and the number of frames."""
+        import duckdb
+
+        con = duckdb.connect(":memory:")
+        try:
+            con.register("ds", self.dataset.table)
+            return con.sql("SELECT run_id, any_value(terrain) AS terrain, any_value(rock) AS rock, "
+                           "any_value(outcome) AS outcome, any_value(f_max_n) AS f_max_n, count(*) AS frames "
+                           "FROM ds GROUP BY run_id ORDER BY run_id").to_arrow_table()
+        finally:
+            con.close()
+
+
+def prepare_dataset(store_root: Path, config: DatasetConfig | None = None, *, out: Path | None = None,
+                    fmt: DatasetFormat = "parquet") -> DatasetResult:
+    """Build the training table (:func:`make_dataset`) and, when ``out`` is given, write it there as
+    ``fmt`` (parquet, csv or json)."""
+    dataset = make_dataset(store_root, config)
+    if out is not None:
+        export_dataset(dataset.table, fmt, out)
+    return DatasetResult(dataset, out)
+
+
+@dataclass(frozen=True)
 class FitResult:
     """What ``workbench fit`` made: the evaluation, the saved model (with its id) and the dataset."""
 
@@ -102,6 +150,26 @@ class FitResult:
     def skipped(self) -> tuple[SkippedRun, ...]:
         """Runs left out because a stage failed on them, with the reason."""
         return skipped_dataset_runs(self.dataset, "fit")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The evaluation as plain data, with the model file, the model's id and the runs left out."""
+        return {**self.evaluation.as_dict(), "model": str(self.path), "model_id": self.model.model_id,
+                "skipped": [s.as_dict() for s in self.skipped]}
+
+
+def collinearity_note(coefs: Mapping[str, Any]) -> str:
+    """A warning line naming the features whose VIF exceeds the collinearity threshold ('' if none).
+
+    ``coefs`` maps feature names to :class:`~workbench.analysis.Coefficient` objects or to their
+    ``as_dict()`` form."""
+    vifs = {name: (c.get("vif") if isinstance(c, Mapping) else getattr(c, "vif", None))
+            for name, c in coefs.items()}
+    high = [(n, float(v)) for n, v in vifs.items() if isinstance(v, float) and v > VIF_COLLINEAR]
+    if not high:
+        return ""
+    listed = ", ".join(f"{n} {v:.0f}" if v < 1e12 else f"{n} inf" for n, v in high)  # 1e15 stands for inf
+    return (f"  note: collinear features (VIF > {VIF_COLLINEAR:.0f}): {listed}; the fit and its predictions "
+            "stand, but how the effect is shared among them (each one's sign) is not determined")
 
 
 def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEFAULT_MODEL) -> FitResult:
@@ -139,6 +207,14 @@ class PredictResult:
     ingest_results: tuple[IngestResult, ...] = ()
     notes: tuple[str, ...] = ()
     skipped: tuple[SkippedRun, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (JSON): the model's id, the runs, the notes, one object per prediction (non-finite
+        numbers as None) and the runs skipped."""
+        rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+                for row in self.table.to_pylist()]
+        return {"model_id": self.model.model_id, "run_ids": list(self.run_ids), "notes": list(self.notes),
+                "predictions": rows, "skipped": [s.as_dict() for s in self.skipped]}
 
 
 def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequence[Path] = (),
@@ -181,7 +257,8 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
             skipped[run_id] = fault_reason(err)
             continue
         tables.append(rows)
-    table = pa.concat_tables(tables) if tables else _empty_predictions()
+    scored_tables = [t for t in tables if t.num_rows]  # a run with nothing to score has the store's schema
+    table = pa.concat_tables(scored_tables) if scored_tables else _empty_predictions()
     return PredictResult(table, model, tuple(r for r in ids if r not in skipped), results, tuple(notes),
                          skipped_from("predict", skipped))
 
@@ -206,7 +283,7 @@ def _unscored(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> 
     their features exist under another config only (they would need another model)."""
     if not run_ids:
         return []
-    ids = ", ".join("'" + r.replace("'", "''") + "'" for r in run_ids)
+    ids = sql_list(run_ids)
     other = store.query(f"SELECT DISTINCT run_id, config_hash FROM obstacles WHERE run_id IN ({ids}) "
                         "ORDER BY run_id, config_hash").to_pylist()
     for row in other:

@@ -200,20 +200,12 @@ def export(
     store: StoreOpt = DEFAULT_STORE,
 ) -> int:
     """Export the current labels of every run (CSV that 'label import' reads back)."""
-    from workbench.app.label import export_labels
+    from workbench.app.label import export_labels, export_labels_to
 
-    text, n = export_labels(store, fmt.value)
     if out is None:
-        typer.echo(text, nl=False)
+        typer.echo(export_labels(store, fmt.value)[0], nl=False)
         return EXIT_OK
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(out)
-    except OSError as err:
-        from workbench.core import UsageError
-
-        raise UsageError(f"cannot write {out} ({err.strerror})") from err
+    n = export_labels_to(store, out, fmt.value)
     echo_err(f"wrote the labels of {n} run(s) to {out}")
     return EXIT_OK
 

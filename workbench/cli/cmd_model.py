@@ -1,35 +1,34 @@
 """Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``.
 
-Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the heavy
-modules (scikit-learn, the analysis layer) are imported inside the commands. A run the stage failed
-on is a ``SKIPPED <run> <reason>`` line on standard error (and in ``--json``'s ``skipped`` list), and
-the command exits 3.
+Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the use
+cases (and with them scikit-learn and the analysis layer) are imported inside the commands. A run
+the stage failed on is a ``SKIPPED <run> <reason>`` line on standard error (and in ``--json``'s
+``skipped`` list), and the command exits 3.
 """
 
 from __future__ import annotations
 
 import enum
-import json
-import math
-from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err, format_table
-from workbench.cli.skipped import echo_skipped, skipped_json, skipped_status
+from workbench.app.config import DEFAULT_MODEL
+from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err, format_table, split_list
+from workbench.cli.skipped import echo_skipped, skipped_status
 
 if TYPE_CHECKING:
-    from workbench.app.model import FitResult
+    from workbench.app.push import PushRunResult
 
 __all__ = ["register"]
-
-DEFAULT_MODEL = Path("pushability-model.pkl")
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML config ([push], [dataset], [model]).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
 RunsOpt = Annotated[list[str] | None, typer.Option("--runs", help="Run ids (repeatable or comma-separated).")]
+
+_PREDICT_COLUMNS = ["run_id", "frame_index", "stamp_ns", "obstacle", "f_pred_n", "f_std_n", "p_pushable",
+                    "decision", "vpp_class"]
 
 
 class SplitChoice(enum.StrEnum):
@@ -47,8 +46,15 @@ class DatasetFormatChoice(enum.StrEnum):
     json = "json"
 
 
-def _ids(runs: list[str] | None) -> list[str]:
-    return [r for item in runs or [] for r in item.split(",") if r]
+def _push_record(r: PushRunResult) -> dict[str, object]:
+    # one object per run (a failed run: status "failed" and its reason), as before the skip rule
+    return {"run_id": r.run_id, "status": r.status, "n_events": r.n_events, "f_max_n": r.f_max_n,
+            "warnings": list(r.warnings), "config_hash": r.config_hash, "reason": r.reason or None}
+
+
+def _push_row(r: PushRunResult) -> dict[str, object]:
+    return {"run_id": r.run_id, "status": r.status, "events": r.n_events, "f_max_n": r.f_max_n,
+            "warnings": list(r.warnings)}
 
 
 def push_events(
@@ -61,26 +67,16 @@ def push_events(
 ) -> int:
     """Detect the pushes in stored runs' force streams (tare, onset, f_max, plateau, outcome guess)."""
     from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
+    from workbench.cli.output import echo_json, format_rows
 
-    cfg = load_push_config(config)
-    results = compute_push_events(store, cfg, _ids(runs) or None, force=force)
+    results = compute_push_events(store, load_push_config(config), split_list(runs) or None, force=force)
     skipped = skipped_pushes(results)
-    status = skipped_status(skipped, len(results) - len(skipped))
     if json_out:
-        # one object per run (a failed run: status "failed" and its reason), as before the skip rule
-        typer.echo(json.dumps([{"run_id": r.run_id, "status": r.status, "n_events": r.n_events,
-                                "f_max_n": r.f_max_n, "warnings": list(r.warnings),
-                                "config_hash": r.config_hash, "reason": r.reason or None} for r in results],
-                              indent=2))
-        echo_skipped(skipped)
-        return status
-    import pyarrow as pa
-
-    rows = [{"run_id": r.run_id, "status": r.status, "events": r.n_events, "f_max_n": r.f_max_n,
-             "warnings": list(r.warnings)} for r in results]
-    typer.echo(format_table(pa.Table.from_pylist(rows), "table") if rows else "no runs in the store")
+        echo_json([_push_record(r) for r in results])
+    else:
+        typer.echo(format_rows([_push_row(r) for r in results]) if results else "no runs in the store")
     echo_skipped(skipped)
-    return status
+    return skipped_status(skipped, len(results) - len(skipped))
 
 
 def dataset(
@@ -92,41 +88,21 @@ def dataset(
     json_out: JsonOpt = False,
 ) -> int:
     """Build the training table: one row per frame with the target obstacle's features and run labels."""
-    from workbench.analysis import export_dataset
-    from workbench.app.model import load_model_configs, make_dataset, skipped_dataset_runs
+    from workbench.app.model import load_model_configs, prepare_dataset
+    from workbench.cli.output import echo_json
 
-    ds = make_dataset(store, load_model_configs(config).dataset)
-    skipped = skipped_dataset_runs(ds)
-    if out is not None:
-        export_dataset(ds.table, fmt.value, out)
-    summary = {"n_rows": ds.n_rows, "n_runs": ds.n_runs, "features_hash": ds.features_hash,
-               "push_hash": ds.push_hash, "labels_view": ds.labels_view, "out": str(out) if out else None,
-               "dropped": {k: list(v) for k, v in ds.dropped.items()}, "skipped": skipped_json(skipped)}
+    res = prepare_dataset(store, load_model_configs(config).dataset, out=out, fmt=fmt.value)
     if json_out:
-        typer.echo(json.dumps(summary, indent=2))
-        echo_skipped(skipped)
-        return skipped_status(skipped)
-    per_run = _per_run(ds.table)
-    typer.echo(format_table(per_run, "table"))
-    typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs" + (f", written to {out}" if out else ""))
-    for reason, ids in ds.dropped.items():
-        if ids:
-            typer.echo(f"left out ({reason}): {', '.join(ids)}")
-    echo_skipped(skipped)
-    return skipped_status(skipped)
-
-
-def _per_run(table: Any) -> Any:
-    import duckdb
-
-    con = duckdb.connect(":memory:")
-    try:
-        con.register("ds", table)
-        return con.sql("SELECT run_id, any_value(terrain) AS terrain, any_value(rock) AS rock, "
-                       "any_value(outcome) AS outcome, any_value(f_max_n) AS f_max_n, count(*) AS frames "
-                       "FROM ds GROUP BY run_id ORDER BY run_id").to_arrow_table()
-    finally:
-        con.close()
+        echo_json(res.as_dict())
+    else:
+        ds = res.dataset
+        typer.echo(format_table(res.per_run(), "table"))
+        typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs" + (f", written to {out}" if out else ""))
+        for reason, ids in ds.dropped.items():
+            if ids:
+                typer.echo(f"left out ({reason}): {', '.join(ids)}")
+    echo_skipped(res.skipped)
+    return skipped_status(res.skipped)
 
 
 def fit(
@@ -136,66 +112,24 @@ def fit(
                                                                      "random.")] = None,
     test_size: Annotated[float | None, typer.Option("--test-size", help="Test share (default 0.3).")] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Split and estimator seed.")] = None,
-    estimator: Annotated[str | None, typer.Option("--estimator", help="bayesian_ridge or gaussian_process.")]
-    = None,
+    estimator: Annotated[str | None, typer.Option(
+        "--estimator", help="censored_bayes (default), bayesian_ridge or gaussian_process.")] = None,
     out: Annotated[Path, typer.Option("--out", help="Model file to write.")] = DEFAULT_MODEL,
     json_out: JsonOpt = False,
 ) -> int:
-    """Fit the pushability model (StandardScaler + BayesianRidge) and evaluate it on both splits."""
+    """Fit the pushability model with --estimator, evaluate it on both splits and by grouped CV, save it."""
     from workbench.app.model import fit_model, load_model_configs
+    from workbench.cli.output import echo_json, fit_text
 
     overrides = {"split": split.value if split else None, "test_size": test_size, "seed": seed,
                  "estimator": estimator}
     res = fit_model(store, load_model_configs(config, overrides), out)
     if json_out:
-        typer.echo(json.dumps({**res.evaluation.as_dict(), "model": str(res.path),
-                               "model_id": res.model.model_id, "skipped": skipped_json(res.skipped)},
-                              indent=2))
+        echo_json(res.as_dict())
     else:
-        typer.echo(_fit_text(res))
+        typer.echo(fit_text(res))
     echo_skipped(res.skipped)
     return skipped_status(res.skipped)
-
-
-def collinearity_note(coefs: Mapping[str, Any]) -> str:
-    """A warning line naming the features whose VIF exceeds the collinearity threshold ('' if none).
-
-    ``coefs`` maps feature names to :class:`~workbench.analysis.Coefficient` objects or to their
-    ``as_dict()`` form."""
-    from workbench.analysis import VIF_COLLINEAR
-
-    vifs = {name: (c.get("vif") if isinstance(c, Mapping) else getattr(c, "vif", None))
-            for name, c in coefs.items()}
-    high = [(n, float(v)) for n, v in vifs.items() if isinstance(v, float) and v > VIF_COLLINEAR]
-    if not high:
-        return ""
-    listed = ", ".join(f"{n} {v:.0f}" if v < 1e12 else f"{n} inf" for n, v in high)  # 1e15 stands for inf
-    return (f"  note: collinear features (VIF > {VIF_COLLINEAR:.0f}): {listed}; the fit and its predictions "
-            "stand, but how the effect is shared among them (each one's sign) is not determined")
-
-
-def _fit_text(res: FitResult) -> str:
-    ev = res.evaluation
-    lines = [f"{ev.estimator} on {ev.n_rows} frames of {ev.n_runs} runs ({ev.n_dropped_rows} rows with NaN "
-             "features left out)"]
-    for kind, s in ev.splits.items():
-        m = s.metrics
-        lines.append(f"  {kind:6} split: train {s.n_train} / test {s.n_test} rows, shared runs "
-                     f"{s.shared_runs}; R2 {m['r2']:.3f}  MAE {m['mae']:.2f} N  RMSE {m['rmse']:.2f} N  "
-                     f"coverage 68/95 {m['coverage_68']:.2f}/{m['coverage_95']:.2f}  "
-                     f"accuracy {m['accuracy']:.2f}  F1 {m['f1']:.2f}")
-    if ev.cv is not None:
-        cv = ev.cv
-        lines.append(f"  grouped {len(cv.folds)}-fold CV: R2 {cv.mean['r2']:.3f} +- {cv.std['r2']:.3f}, "
-                     f"MAE {cv.mean['mae']:.2f} N")
-    for name, c in ev.coefficients.items():
-        lines.append(f"  {name:12} {c.coef:+9.3f} +- {c.std:.3f} N/sd   ({c.coef_original:+.4g} +- "
-                     f"{c.std_original:.3g} N per unit)   VIF {c.vif:.3g}")
-    note = collinearity_note(ev.coefficients)
-    if note:
-        lines.append(note)
-    lines.append(f"model {res.model.model_id} written to {res.path}")
-    return "\n".join(lines)
 
 
 def predict(
@@ -210,25 +144,18 @@ def predict(
     """Predict f_max, its std, P(pushable) and the decision for every frame's target obstacle."""
     from workbench.app.config import load_ingest_config
     from workbench.app.model import predict as run_predict
+    from workbench.cli.output import echo_json
 
-    res = run_predict(store, model, paths=list(paths or []), run_ids=_ids(runs),
+    res = run_predict(store, model, paths=list(paths or []), run_ids=split_list(runs),
                       ingest_config=load_ingest_config(config))
     for note in res.notes:
         echo_err(f"note: {note}")
-    status = skipped_status(res.skipped, len(res.run_ids))
     if json_out:
-        rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
-                for row in res.table.to_pylist()]
-        typer.echo(json.dumps({"model_id": res.model.model_id, "run_ids": list(res.run_ids),
-                               "notes": list(res.notes), "predictions": rows,
-                               "skipped": skipped_json(res.skipped)}, indent=2))
-        echo_skipped(res.skipped)
-        return status
-    cols = ["run_id", "frame_index", "stamp_ns", "obstacle", "f_pred_n", "f_std_n", "p_pushable", "decision",
-            "vpp_class"]
-    typer.echo(format_table(res.table.select(cols), "table"))
+        echo_json(res.as_dict())
+    else:
+        typer.echo(format_table(res.table.select(_PREDICT_COLUMNS), "table"))
     echo_skipped(res.skipped)
-    return status
+    return skipped_status(res.skipped, len(res.run_ids))
 
 
 def register(app: typer.Typer) -> None:

@@ -1,18 +1,44 @@
-"""``workbench replay``: replay logged pushes against a MuJoCo twin built from the log; calibrate it."""
+"""``workbench replay``: replay logged pushes against a MuJoCo twin built from the log; calibrate it.
+
+Parameters -> :class:`~workbench.app.replay.ReplaySetup` -> :func:`~workbench.app.replay.run_replay`
+-> printed result and exit status; errors go to the one boundary in :mod:`workbench.cli.main`.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, EXIT_FAILURE, StoreOpt, echo_err, format_table
+from workbench.cli.common import DEFAULT_STORE, StoreOpt, format_table
 from workbench.cli.skipped import echo_skipped, skipped_status
 
+if TYPE_CHECKING:
+    from workbench.app.replay import CalibrationReport, ReplayResult
+
 __all__ = ["register"]
+
+RunsArg = Annotated[list[str], typer.Argument(help="Run ids to replay (with --calibrate: to fit on).")]
+ParamsOpt = Annotated[Path | None, typer.Option("--params", help="Replay parameter file ([replay] TOML).")]
+TruthOpt = Annotated[bool, typer.Option("--truth", help=(
+    "Build the twin from the simulated run's truth sidecar."))]
+JobsOpt = Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object per run.")]
+CalibrateOpt = Annotated[bool, typer.Option("--calibrate", help="Fit --param parameters to the runs.")]
+ParamOpt = Annotated[list[str] | None, typer.Option("--param", help=(
+    "Parameter to calibrate (repeatable): physics.mu_static (default), physics.mu_kinetic, "
+    "physics.tool_mu, arm.kp_n_m, mass_scale."))]
+HeldOutOpt = Annotated[list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on.")]
+HeldOutCloudOpt = Annotated[bool, typer.Option("--held-out-cloud", help=(
+    "Build the held-out twins from the cloud even with --truth (calibrate on true geometry, check on "
+    "perceived)."))]
+OutOpt = Annotated[Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")]
+
+_TABLE_COLUMNS = ("run_id", "status", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log",
+                  "moved_sim", "mass_kg")
 
 
 def _num(x: float | None) -> float | None:
@@ -43,111 +69,60 @@ def _row(o: Any) -> dict[str, Any]:
     }
 
 
-def replay(
-    runs: Annotated[list[str], typer.Argument(help="Run ids to replay (with --calibrate: to fit on).")],
-    store: StoreOpt = DEFAULT_STORE,
-    params: Annotated[
-        Path | None, typer.Option("--params", help="Replay parameter file ([replay] TOML).")
-    ] = None,
-    truth: Annotated[
-        bool, typer.Option("--truth", help="Build the twin from the simulated run's truth sidecar.")
-    ] = False,
-    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
-    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object per run.")] = False,
-    do_calibrate: Annotated[
-        bool, typer.Option("--calibrate", help="Fit --param parameters to the runs.")
-    ] = False,
-    param: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--param", help="Parameter to calibrate (repeatable): mu, kinetic_ratio, tool_mu, kp, mass_scale."
-        ),
-    ] = None,
-    held_out: Annotated[
-        list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on.")
-    ] = None,
-    held_out_cloud: Annotated[
-        bool,
-        typer.Option("--held-out-cloud", help="Build the held-out twins from the cloud even with --truth "
-                                               "(calibrate on true geometry, check on perceived)."),
-    ] = False,
-    out: Annotated[
-        Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")
-    ] = Path("replay-calibrated.toml"),
-) -> int:
+def _echo_outcomes(res: ReplayResult, json_out: bool) -> None:
+    rows = [_row(o) for o in res.outcomes]
+    if json_out:
+        for r in rows:
+            typer.echo(json.dumps(r))
+        return
+    import pyarrow as pa
+
+    typer.echo(format_table(pa.Table.from_pylist([{k: r[k] for k in _TABLE_COLUMNS} for r in rows]), "table"))
+
+
+def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
+    res = rep.result
+    values = {n: res.params.value(n) for n in res.names}
+    if json_out:
+        typer.echo(json.dumps({
+            "params_file": str(rep.params_path), "method": res.method, "names": list(res.names),
+            "values": values, "objective_initial": res.initial_objective, "objective": res.objective,
+            "held_out_twins": rep.held_out_source, "held_out_before": _num(rep.held_out_before),
+            "held_out_after": _num(rep.held_out_after),
+            "path": [{"values": s.values, "objective": s.objective} for s in res.path],
+            "skipped": [s.as_dict() for s in rep.skipped],
+        }, indent=2))
+        return
+    typer.echo("\n".join([
+        f"calibrated {', '.join(f'{k} = {v:.6g}' for k, v in values.items())} ({res.method}, "
+        f"{len(res.path)} evaluations)",
+        f"mean nrmse_50ms on the fit runs: {res.initial_objective:.4f} -> {res.objective:.4f}",
+        f"held-out mean nrmse_50ms ({rep.held_out_source} twins): {rep.held_out_before:.4f} -> "
+        f"{rep.held_out_after:.4f}",
+        f"wrote {rep.params_path}",
+    ]))
+
+
+def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = None, truth: TruthOpt = False,
+           jobs: JobsOpt = 1, json_out: JsonOpt = False, do_calibrate: CalibrateOpt = False,
+           param: ParamOpt = None, held_out: HeldOutOpt = None, held_out_cloud: HeldOutCloudOpt = False,
+           out: OutOpt = Path("replay-calibrated.toml")) -> int:
     """Replay each run's logged push against a twin built from its point cloud (or its ground truth).
 
     A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
     (1 when no run could be replayed)."""
-    from workbench.app.replay import calibrate_runs, replay_runs, skipped_replays
-    from workbench.core import WorkbenchError
-    from workbench.replay import load_params
+    from workbench.app.replay import ReplaySetup, run_replay
 
-    try:
-        cfg = load_params(params)
-        if do_calibrate:
-            rep = calibrate_runs(
-                store, runs, cfg, param or ["mu"], out, held_out=held_out or (), truth=truth, jobs=jobs,
-                held_out_truth=False if held_out_cloud else None,
-            )
-            res = rep.result
-            values = {n: float(getattr(res.params, n)) for n in res.names}
-            doc: dict[str, Any] = {
-                "params_file": str(rep.params_path),
-                "method": res.method,
-                "names": list(res.names),
-                "values": values,
-                "objective_initial": res.initial_objective,
-                "objective": res.objective,
-                "held_out_twins": rep.held_out_source,
-                "held_out_before": _num(rep.held_out_before),
-                "held_out_after": _num(rep.held_out_after),
-                "path": [{"values": s.values, "objective": s.objective} for s in res.path],
-                "skipped": [s.as_dict() for s in rep.skipped],
-            }
-            typer.echo(
-                json.dumps(doc, indent=2)
-                if json_out
-                else "\n".join(
-                    [
-                        f"calibrated {', '.join(f'{k} = {v:.6g}' for k, v in values.items())} "
-                        f"({res.method}, {len(res.path)} evaluations)",
-                        f"mean nrmse_50ms on the fit runs: {res.initial_objective:.4f} -> "
-                        f"{res.objective:.4f}",
-                        f"held-out mean nrmse_50ms ({rep.held_out_source} twins): "
-                        f"{rep.held_out_before:.4f} -> {rep.held_out_after:.4f}",
-                        f"wrote {rep.params_path}",
-                    ]
-                )
-            )
-            echo_skipped(rep.skipped)
-            return skipped_status(rep.skipped)
-        outcomes = replay_runs(store, runs, cfg, truth=truth, jobs=jobs)
-    except WorkbenchError as err:
-        echo_err(f"error: {err}")
-        return EXIT_FAILURE
-    rows = [_row(o) for o in outcomes]
-    if json_out:
-        for r in rows:
-            typer.echo(json.dumps(r))
+    setup = ReplaySetup(runs=tuple(runs), params_file=params, truth=truth, jobs=jobs, calibrate=do_calibrate,
+                        names=tuple(param or ()), held_out=tuple(held_out or ()),
+                        held_out_cloud=held_out_cloud, out=out)
+    res = run_replay(store, setup)
+    if res.calibration is not None:
+        _echo_calibration(res.calibration, json_out)
     else:
-        import pyarrow as pa
-
-        cols = (
-            "run_id",
-            "status",
-            "nrmse_50ms",
-            "peak_error_n",
-            "plateau_error_n",
-            "lag_s",
-            "moved_log",
-            "moved_sim",
-            "mass_kg",
-        )
-        typer.echo(format_table(pa.Table.from_pylist([{k: r[k] for k in cols} for r in rows]), "table"))
-    skipped = skipped_replays(outcomes)
-    echo_skipped(skipped)
-    return skipped_status(skipped, len(outcomes) - len(skipped))
+        _echo_outcomes(res, json_out)
+    echo_skipped(res.skipped)
+    return skipped_status(res.skipped, res.n_done)
 
 
 def register(app: typer.Typer) -> None:

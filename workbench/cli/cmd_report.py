@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, StoreOpt
+from workbench.cli.common import DEFAULT_STORE, StoreOpt, split_list
 from workbench.cli.skipped import echo_skipped, skipped_status
 
 __all__ = ["register"]
@@ -47,22 +47,11 @@ def report(
     Runs a stage left out (the model's fit, push events, features, replays) are listed in the report
     and as SKIPPED lines, and the command exits 3."""
     from workbench.app.report import ReportConfig, make_report
+    from workbench.cli.output import report_text
 
-    ids = tuple(r for item in runs or [] for r in item.split(",") if r)
-    config = ReportConfig(run_ids=ids, where=where, max_traces=max_traces)
+    config = ReportConfig(run_ids=tuple(split_list(runs)), where=where, max_traces=max_traces)
     result = make_report(store, out, model_path=model, fmt=fmt.value, config=config)
-    missing = [s for s in result.context.sections if s.missing]
-    typer.echo(
-        f"Report of {result.context.n_runs} runs, {result.context.n_frames} frames in "
-        f"{result.seconds:.1f} s: {len(result.files.figures) // 2} figures, "
-        f"{len(result.files.data)} CSV "
-        f"files, {len(missing)} section(s) without data"
-    )
-    for s in missing:
-        typer.echo(f"  {s.number}. {s.title}: {s.missing}")
-    if result.files.pdf is not None:
-        typer.echo(f"PDF: {result.files.pdf} ({result.files.n_pages} pages)")
-    typer.echo(f"Open: {result.files.main}")
+    typer.echo(report_text(result))
     echo_skipped(result.skipped)
     return skipped_status(result.skipped)
 

@@ -1,32 +1,48 @@
-"""Pieces every command shares: the store option, exit codes, table printing."""
+"""Pieces every command shares: the store option, exit codes, list arguments, table printing."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from workbench.app.config import DEFAULT_STORE
+
 if TYPE_CHECKING:
     import pyarrow as pa
 
+    from workbench.app.outcome import Outcome
+
 __all__ = ["DEFAULT_STORE", "EXIT_DAMAGED", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "StoreOpt",
-           "echo_err", "format_table"]
+           "echo_err", "exit_status", "format_table", "split_list"]
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DAMAGED = 0, 1, 2, 3
+
+_EXIT_BY_OUTCOME: Mapping[Outcome, int] = {"ok": EXIT_OK, "partial": EXIT_DAMAGED, "failed": EXIT_FAILURE}
 
 StoreOpt = Annotated[
     Path,
     typer.Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
                  show_default=True),
 ]
-DEFAULT_STORE = Path("workbench-store")
 
 
 def echo_err(text: str) -> None:
     """Print one line to standard error."""
     typer.echo(text, err=True)
+
+
+def exit_status(outcome: Outcome) -> int:
+    """The exit status of a use case's outcome: ok 0, partial 3 (damaged input, skipped runs), failed 1."""
+    return _EXIT_BY_OUTCOME[outcome]
+
+
+def split_list(values: Sequence[str] | None) -> list[str]:
+    """The items of a repeatable, comma-separated option (``--runs a,b --runs c``), empty ones dropped."""
+    return [v for item in values or () for v in item.split(",") if v]
 
 
 def format_table(table: pa.Table, fmt: str) -> str:

@@ -9,29 +9,25 @@ so that ``workbench --help`` answers at once.
 from __future__ import annotations
 
 import enum
-import json
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated
 
 import typer
 
 from workbench import __version__
 from workbench.cli.common import (
     DEFAULT_STORE,
-    EXIT_DAMAGED,
-    EXIT_FAILURE,
     EXIT_OK,
     StoreOpt,
     echo_err,
+    exit_status,
     format_table,
+    split_list,
 )
-from workbench.core.errors import UsageError, WorkbenchError
-
-if TYPE_CHECKING:
-
-    from workbench.app.ingest import IngestResult
+from workbench.cli.skipped import echo_skipped, skipped_status
+from workbench.core.errors import WorkbenchError
 
 __all__ = ["app", "main"]
 
@@ -62,25 +58,6 @@ def _root(
     """Rock Pushability Workbench."""
 
 
-def _status_line(res: IngestResult) -> str:
-    label = {"ingested": "ok", "exists": "exists", "damaged": "DAMAGED", "failed": "FAILED"}[res.status]
-    if res.status == "failed":
-        return f"{label:8} {res.message}"
-    counts = f"frames={res.n_frames} wrench={res.n_wrench}"
-    if res.n_obstacles is not None:
-        counts += f" obstacles={res.n_obstacles}"
-    if res.n_pushes is not None:
-        counts += f" pushes={res.n_pushes}"
-    read = f"read={res.n_read}" + (f"/{res.n_announced}" if res.n_announced is not None else "")
-    head = f"{label:8} {res.path}  run={res.run_id}"
-    if res.status == "exists":
-        return f"{head}  {res.message}"
-    tail = f"  {counts} {read} ({res.seconds:.1f} s)"
-    if res.warnings:
-        tail += "\n         warning: " + "\n         warning: ".join(res.warnings)
-    return head + tail
-
-
 @app.command()
 def ingest(
     paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
@@ -100,33 +77,16 @@ def ingest(
     = None,
 ) -> int:
     """Read bags into the store: runs, topics, frames, wrench, tf, poses and a viewing copy of clouds."""
-    from workbench.app.config import load_ingest_config
-    from workbench.app.ingest import ingest as run_ingest
+    from workbench.app.intake import ingest_inputs, load_ingest_setup
+    from workbench.cli.output import status_line
 
-    overrides: dict[str, Any] = {}
-    if topics:
-        overrides["topics"] = [t for item in topics for t in item.split(",") if t]
-    cfg = load_ingest_config(config, overrides)
-    perception = push = None
-    if not no_features:
-        from workbench.app.perception import load_perception_config
-        from workbench.app.push import load_push_config
-
-        perception = load_perception_config(config, profile)
-        push = load_push_config(config)
-    results = run_ingest(paths, store, cfg, force=force, jobs=jobs, perception=perception, push=push,
-                         on_result=lambda r: typer.echo(_status_line(r)))
-    if not results:
-        raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
-    n_ok = sum(r.status in ("ingested", "exists", "damaged") for r in results)
-    n_damaged = sum(r.status == "damaged" for r in results)
-    typer.echo(f"{n_ok} of {len(results)} input(s) stored in {store}"
-               + (f" ({n_damaged} damaged, partly read)" if n_damaged else ""))
-    if any(r.status == "failed" for r in results):
-        return EXIT_FAILURE
-    if any(r.status == "damaged" for r in results):
-        return EXIT_DAMAGED
-    return EXIT_OK
+    setup = load_ingest_setup(config, topics=split_list(topics) if topics else None, profile=profile,
+                              features=not no_features)
+    batch = ingest_inputs(paths, store, setup, force=force, jobs=jobs,
+                          on_result=lambda r: typer.echo(status_line(r)))
+    damaged = f" ({batch.n_damaged} damaged, partly read)" if batch.n_damaged else ""
+    typer.echo(f"{batch.n_stored} of {len(batch.results)} input(s) stored in {store}{damaged}")
+    return exit_status(batch.outcome)
 
 
 @app.command()
@@ -143,22 +103,13 @@ def features(
     """Compute perception features (the obstacles table) for stored runs, re-reading their bags.
 
     A run whose features cannot be computed is a SKIPPED line (exit 3; 1 when every run failed)."""
-    from workbench.app.perception import (
-        FeatureRunResult,
-        compute_features,
-        load_perception_config,
-        skipped_features,
-    )
-    from workbench.cli.skipped import echo_skipped, skipped_status
+    from workbench.app.perception import compute_features, load_perception_config, skipped_features
+    from workbench.cli.output import feature_line
 
     cfg = load_perception_config(config, profile)
     typer.echo(f"feature config {cfg.key}")
-
-    def line(r: FeatureRunResult) -> None:
-        typer.echo(f"{r.status:8} {r.run_id}  frames={r.n_frames} obstacles={r.n_obstacles} "
-                   f"({r.seconds:.1f} s) {r.message}")
-
-    results = compute_features(store, cfg, runs_, force=force, on_result=line)
+    results = compute_features(store, cfg, runs_, force=force,
+                               on_result=lambda r: typer.echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
     return skipped_status(skipped, len(results) - len(skipped))
@@ -167,58 +118,23 @@ def features(
 @app.command()
 def info(
     paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
-    json_out: Annotated[bool, typer.Option("--json", help="One JSON object per bag.")] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array, one object per bag.")]
+    = False,
 ) -> int:
     """Describe bags like `rosbag info`: format, storage, compression, duration, topics, health."""
-    from workbench.app.info import bag_info
-    from workbench.io import find_bags
+    from workbench.app.info import BagFailure, BagInfo, describe_bags
+    from workbench.cli.output import bag_text, echo_json
 
-    code = EXIT_OK
-    objs = []
-    for bag in find_bags(list(paths)):
-        try:
-            bi = bag_info(bag)
-        except WorkbenchError as err:
-            echo_err(f"FAILED   {err}")
-            code = EXIT_FAILURE
-            continue
-        if bi.health == "damaged" and code == EXIT_OK:
-            code = EXIT_DAMAGED
-        s = bi.summary
-        if json_out:
-            objs.append({
-                "path": str(s.path), "format": s.format, "storage": s.storage,
-                "compression": s.compression, "size_bytes": s.size_bytes, "start_ns": s.start_ns,
-                "end_ns": s.end_ns, "duration_s": bi.duration_s, "n_messages": bi.n_messages,
-                "n_announced": s.n_announced, "health": bi.health, "warnings": list(bi.warnings),
-                "topics": [{"topic": t.topic, "msgtype": t.msgtype, "n_messages": t.n_messages,
-                            "rate_hz": t.rate_hz, "connections": t.n_connections,
-                            "decodable": t.decodable, "note": t.note} for t in bi.topics],
-            })
-            continue
-        announced = f" (announced {s.n_announced})" if s.n_announced is not None else ""
-        lines = [
-            f"path:        {s.path}",
-            f"format:      {s.format} (storage {s.storage}, compression {s.compression})",
-            f"size:        {s.size_bytes:,} bytes in {len(s.files)} file(s)",
-            f"duration:    {bi.duration_s:.3f} s",
-            f"messages:    {bi.n_messages}{announced}",
-            f"health:      {bi.health}",
-        ]
-        lines += [f"  warning: {w}" for w in bi.warnings]
-        lines.append("topics:")
-        width = max((len(t.topic) for t in bi.topics), default=0)
-        twidth = max((len(t.msgtype) for t in bi.topics), default=0)
-        for t in bi.topics:
-            rate = f"{t.rate_hz:8.2f} Hz" if t.rate_hz is not None else " " * 11
-            note = "" if t.decodable else f"  (not decodable: {t.note})"
-            conns = f"  {t.n_connections} connections" if t.n_connections > 1 else ""
-            lines.append(f"  {t.topic:{width}}  {t.msgtype:{twidth}}  {t.n_messages:8d} msgs {rate}"
-                         f"{conns}{note}")
-        typer.echo("\n".join(lines) + "\n")
+    def show(entry: BagInfo | BagFailure) -> None:
+        if isinstance(entry, BagFailure):
+            echo_err(f"FAILED   {entry.message}")
+        elif not json_out:
+            typer.echo(bag_text(entry))
+
+    report = describe_bags(paths, on_bag=show)
     if json_out:
-        typer.echo(json.dumps(objs, indent=2))
-    return code
+        echo_json([bi.as_dict() for bi in report.infos])
+    return exit_status(report.outcome)
 
 
 @app.command()
@@ -327,41 +243,16 @@ def demo(
 ) -> int:
     """The main job on built-in data: simulate a campaign, ingest it, label it from the simulator's
     truth, fit the model and render the report."""
+    from workbench.app.outcome import ingest_outcome
     from workbench.app.simulate import run_demo
+    from workbench.cli.output import demo_text, status_line
 
     res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh, on_stage=lambda s: typer.echo(f"== {s}"),
                    on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"),
-                   on_result=lambda r: typer.echo(_status_line(r)))
-    import pyarrow as pa
-
-    typer.echo("\nRuns in the store:")
-    typer.echo(format_table(pa.Table.from_pylist(res.summary), "table"))
-    m = res.metrics
-    typer.echo(f"\nModel ({m.get('split')} split, {m.get('n_train')} train / {m.get('n_test')} test frames): "
-               + ", ".join(f"{k} {m[k]:.3g}" for k in ("r2", "mae", "rmse", "coverage_68", "coverage_95",
-                                                       "accuracy", "f1") if isinstance(m.get(k), float)))
-    coefs = m.get("coefficients", {})
-    if coefs:
-        typer.echo("Standardised coefficients (N per std of the feature): " + ", ".join(
-            f"{name} {c['coef']:+.2f}±{c['std']:.2f}" for name, c in coefs.items() if isinstance(c, dict)
-            and isinstance(c.get("coef"), float)))
-        from workbench.cli.cmd_model import collinearity_note
-
-        note = collinearity_note(coefs)
-        if note:
-            typer.echo(note.strip())
-    typer.echo(f"Model file: {res.model}")
-    typer.echo("\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()))
-    typer.echo(f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})")
-    if res.report is not None:
-        typer.echo(f"Report: open {res.report}")
-    from workbench.cli.skipped import echo_skipped
-
+                   on_result=lambda r: typer.echo(status_line(r)))
+    typer.echo(demo_text(res))
     echo_skipped(res.skipped)
-    if any(r.status == "failed" for r in res.ingest_results):
-        return EXIT_FAILURE
-    partial = res.skipped or any(r.status == "damaged" or r.warnings for r in res.ingest_results)
-    return EXIT_DAMAGED if partial else EXIT_OK
+    return exit_status(ingest_outcome(res.ingest_results, skipped=res.skipped, warnings_partial=True))
 
 
 def _register_commands() -> None:

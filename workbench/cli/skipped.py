@@ -4,14 +4,15 @@ standard error, so ``--json`` output stays one JSON document) and exit status 3.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from workbench.cli.common import EXIT_DAMAGED, EXIT_FAILURE, EXIT_OK, echo_err
+from workbench.app.outcome import skipped_outcome
+from workbench.cli.common import echo_err, exit_status
 
 if TYPE_CHECKING:
     from workbench.app.faults import SkippedRun
 
-__all__ = ["echo_skipped", "skipped_json", "skipped_status"]
+__all__ = ["echo_skipped", "skipped_status"]
 
 
 def echo_skipped(skipped: Sequence[SkippedRun]) -> None:
@@ -20,13 +21,6 @@ def echo_skipped(skipped: Sequence[SkippedRun]) -> None:
         echo_err(f"SKIPPED {s.run_id} {' '.join(s.reason.split())}")
 
 
-def skipped_json(skipped: Sequence[SkippedRun]) -> list[dict[str, Any]]:
-    """The ``skipped`` list of a command's ``--json`` output."""
-    return [s.as_dict() for s in skipped]
-
-
 def skipped_status(skipped: Sequence[SkippedRun], n_done: int | None = None) -> int:
     """0 when nothing was skipped, 3 when some run was, 1 when every run was (``n_done`` is 0)."""
-    if not skipped:
-        return EXIT_OK
-    return EXIT_FAILURE if n_done == 0 else EXIT_DAMAGED
+    return exit_status(skipped_outcome(skipped, n_done))

@@ -1,0 +1,224 @@
+"""Help cannot drift from the code (issue 14).
+
+Every command's help is walked. Each default it shows, typer's ``[default: X]`` as well as the words
+``(default X)``, ``(default: X)`` and ``X (default)``, must be listed in :func:`expected_defaults`,
+which takes the value from where the default really lives (the config dataclass, the use case's
+signature); the few defaults that live only in the command line are listed as such. The choices an
+option offers, as ``<a|b>`` or named in its help, are the real ones.
+"""
+
+from __future__ import annotations
+
+import inspect
+import re
+import typing
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import typer
+
+from workbench.cli import app
+
+# "(default 0.3)", "(default: login name)", "[env var: X; default: Y]", "(repeatable; default: every run)"
+_DEFAULT_WORDS = re.compile(r"(?:[(\[]|; )default:? ([^;\])]+)")
+# "run (default) or random"
+_MARKED_DEFAULT = re.compile(r"([\w./<>-]+) \(default\)")
+_CHOICES = re.compile(r"<([^<>]*\|[^<>]*)>")
+
+
+def _walk(cmd: Any, ctx: Any, path: str) -> Iterator[tuple[str, Any, Any]]:
+    for name, sub in sorted(cmd.commands.items()):
+        sub_path = f"{path} {name}".strip()
+        sub_ctx = sub.context_class(sub, info_name=name, parent=ctx)
+        if hasattr(sub, "commands"):
+            yield from _walk(sub, sub_ctx, sub_path)
+        else:
+            yield sub_path, sub, sub_ctx
+
+
+def commands() -> list[tuple[str, Any, Any]]:
+    """(command path, command, its context) for every command of ``workbench``, groups expanded."""
+    root = typer.main.get_command(app)
+    return list(_walk(root, root.context_class(root, info_name="workbench"), ""))
+
+
+def help_texts() -> dict[tuple[str, str], tuple[str, str]]:
+    """(command, option or argument; "" for the command's own text) -> (what it is shown as, its help)."""
+    out: dict[tuple[str, str], tuple[str, str]] = {}
+    for path, cmd, ctx in commands():
+        out[(path, "")] = (path, " ".join((cmd.help or "").split()))
+        for param in cmd.params:
+            record = param.get_help_record(ctx)
+            if record is not None:
+                out[(path, param.opts[0])] = (record[0], " ".join(record[1].split()))
+    return out
+
+
+def shown_defaults() -> dict[tuple[str, str], list[str]]:
+    """(command, option) -> every default its help shows, in words or typer's brackets."""
+    out: dict[tuple[str, str], list[str]] = {}
+    for key, (_shown, text) in help_texts().items():
+        found = [d.strip() for d in _DEFAULT_WORDS.findall(text)] + _MARKED_DEFAULT.findall(text)
+        if found:
+            out[key] = sorted(found)
+    return out
+
+
+def default_of(func: Callable[..., Any], name: str) -> object:
+    """The default of parameter ``name`` of ``func``."""
+    default = inspect.signature(func).parameters[name].default
+    assert default is not inspect.Parameter.empty, f"{func.__qualname__}({name}) has no default"
+    return default
+
+
+def default_profile() -> str:
+    """The name of the feature profile used when none is given."""
+    from workbench.app.perception import load_perception_config
+    from workbench.features import PROFILES
+
+    [name] = [n for n, cfg in PROFILES.items() if cfg == load_perception_config(None).features]
+    return name
+
+
+def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
+    """Where each default the help shows really comes from."""
+    from workbench.analysis import FitConfig
+    from workbench.app.config import DEFAULT_MODEL, DEFAULT_STORE
+    from workbench.app.ingest import ingest
+    from workbench.app.label import export_labels, serve_labels
+    from workbench.app.model import fit_model, predict, prepare_dataset
+    from workbench.app.replay import ReplaySetup
+    from workbench.app.report import ReportConfig, make_report
+    from workbench.app.simulate import run_demo
+    from workbench.sim import SimConfig
+    from workbench.sim.campaign import simulate_campaign
+
+    fit = FitConfig()
+    cli_only = {  # defaults that live only in the command line: nothing else to agree with
+        ("simulate", "--runs"): [90],  # the study's 90 experiments (sim.CampaignConfig)
+        ("demo", "--runs"): [90],
+        ("demo", "--out"): ["reports/demo"],
+        ("query", "--format"): ["table"],
+        ("export", "--format"): ["parquet"],
+    }
+    described = {  # defaults told in words; the test below checks what the words claim
+        ("ingest", "--topics"): ["every PointCloud2 and WrenchStamped"],
+        ("features", "--runs"): ["every run"],
+        ("label history", "run"): ["all runs"],
+        ("label export", "--out"): ["standard output"],
+        ("report", "--out"): ["reports/<store name>/"],
+        ("replay", "--param"): ["physics.mu_static"],  # app.replay.run_replay's literal
+    }
+    real: dict[tuple[str, str], list[object]] = {
+        ("ingest", "--jobs"): [default_of(ingest, "jobs")],
+        ("ingest", "--profile"): [default_profile()],
+        ("features", "--profile"): [default_profile()],
+        ("config show", "--profile"): [default_profile()],
+        ("simulate", "--format"): [SimConfig().format],
+        ("simulate", "--seed"): [default_of(simulate_campaign, "seed")],
+        ("simulate", "--jobs"): [default_of(simulate_campaign, "jobs")],
+        ("demo", "--jobs"): [default_of(run_demo, "jobs")],
+        ("demo", "--seed"): [default_of(run_demo, "seed")],
+        ("dataset", "--format"): [default_of(prepare_dataset, "fmt")],
+        ("fit", "--split"): [fit.split],
+        ("fit", "--test-size"): [fit.test_size],
+        ("fit", "--estimator"): [fit.estimator],
+        ("fit", "--out"): [default_of(fit_model, "out")],
+        ("predict", "--model"): [default_of(predict, "model_path")],
+        ("report", "--format"): [default_of(make_report, "fmt")],
+        ("report", "--max-traces"): [ReportConfig().max_traces],
+        ("label export", "--format"): [default_of(export_labels, "fmt")],
+        ("label serve", "--port"): [default_of(serve_labels, "port")],
+        ("label serve", "--host"): ["this machine only", default_of(serve_labels, "host")],
+        ("replay", "--jobs"): [ReplaySetup().jobs],
+        ("replay", "--out"): [ReplaySetup().out],
+    }
+    assert default_of(fit_model, "out") == default_of(predict, "model_path") == DEFAULT_MODEL
+    texts = help_texts()
+    for path in paths:  # options every command of a kind shares
+        if (path, "--store") in texts:
+            real[(path, "--store")] = [DEFAULT_STORE]
+        if (path, "--author") in texts:
+            described[(path, "--author")] = ["login name"]
+    return {**cli_only, **described, **real}
+
+
+def test_every_default_the_help_shows_is_the_real_one() -> None:
+    paths = [p for p, _c, _x in commands()]
+    expected = {k: sorted(str(v) for v in vs) for k, vs in expected_defaults(paths).items()}
+    shown = shown_defaults()
+    unlisted = sorted(set(shown) - set(expected))
+    assert not unlisted, f"help shows defaults this test does not know the source of: {unlisted}"
+    gone = sorted(set(expected) - set(shown))
+    assert not gone, f"help no longer shows these defaults (update the test): {gone}"
+    wrong = {k: (shown[k], expected[k]) for k in shown if shown[k] != expected[k]}
+    assert not wrong, f"help (shown, real): {wrong}"
+
+
+def test_the_defaults_told_in_words_say_what_the_code_does() -> None:
+    from workbench.app.config import IngestConfig
+    from workbench.app.label import serve_labels
+    from workbench.app.report import default_report_dir
+    from workbench.label import is_loopback
+    from workbench.replay import CALIBRATABLE
+
+    assert IngestConfig().topics == ()  # no topics named: every PointCloud2 and WrenchStamped
+    assert is_loopback(str(default_of(serve_labels, "host")))
+    assert default_report_dir(Path("somewhere/campaign")) == Path("reports/campaign")
+    assert "physics.mu_static" in CALIBRATABLE
+
+
+def _choices(key: tuple[str, str]) -> list[str]:
+    shown, _text = help_texts()[key]
+    [found] = _CHOICES.findall(shown)
+    return found.split("|")
+
+
+def test_the_choices_of_an_option_are_the_real_ones() -> None:
+    from workbench.analysis import DatasetFormat, SplitKind
+    from workbench.app.label import ExportKind
+    from workbench.report import ReportFormat
+    from workbench.sim import BagFormatName
+    from workbench.store import ExportFormat
+
+    real = {
+        ("export", "--format"): ExportFormat,
+        ("simulate", "--format"): BagFormatName,
+        ("dataset", "--format"): DatasetFormat,
+        ("fit", "--split"): SplitKind,
+        ("report", "--format"): ReportFormat,
+        ("label export", "--format"): ExportKind,
+    }
+    for key, literal in real.items():
+        assert _choices(key) == list(typing.get_args(literal)), key
+
+
+@pytest.mark.parametrize("path", ["ingest", "features", "config show"])
+def test_the_feature_profiles_named_in_help_are_the_real_ones(path: str) -> None:
+    from workbench.features import PROFILES
+
+    _shown, text = help_texts()[(path, "--profile")]
+    assert all(name in text for name in PROFILES), text
+
+
+def test_replay_help_names_every_parameter_it_can_calibrate() -> None:
+    from workbench.replay import CALIBRATABLE
+
+    _shown, text = help_texts()[("replay", "--param")]
+    assert all(name in text for name in CALIBRATABLE), text
+
+
+def test_fit_help_names_every_estimator_and_no_stale_model() -> None:
+    from workbench.analysis import ESTIMATORS
+
+    texts = help_texts()
+    _shown, text = texts[("fit", "--estimator")]
+    assert all(name in text for name in ESTIMATORS), text
+    assert "BayesianRidge" not in texts[("fit", "")][1]
+
+
+def test_info_json_help_says_it_prints_one_array() -> None:
+    _shown, text = help_texts()[("info", "--json")]
+    assert "array" in text

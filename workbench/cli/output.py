@@ -1,0 +1,161 @@
+"""How commands print the results of ``app`` use cases: JSON documents, tables of rows, and the text
+of ingest status lines, ``info``, ``fit``, ``report`` and ``demo``.
+
+Printing only: every value shown comes from the result objects (their counts, rules and documents
+live in :mod:`workbench.app`). Heavy modules are imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
+
+import typer
+
+from workbench.cli.common import format_table
+
+if TYPE_CHECKING:
+    from workbench.app.info import BagInfo
+    from workbench.app.ingest import IngestResult
+    from workbench.app.model import FitResult
+    from workbench.app.perception import FeatureRunResult
+    from workbench.app.report import ReportResult
+    from workbench.app.simulate import DemoResult
+
+__all__ = ["bag_text", "demo_text", "echo_json", "feature_line", "fit_text", "format_rows", "report_text",
+           "status_line"]
+
+_STATUS_LABELS = {"ingested": "ok", "exists": "exists", "damaged": "DAMAGED", "failed": "FAILED"}
+_DEMO_METRICS = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "f1")
+
+
+def echo_json(doc: object, indent: int | None = 2) -> None:
+    """Print ``doc`` as one JSON document."""
+    typer.echo(json.dumps(doc, indent=indent))
+
+
+def format_rows(rows: Sequence[Mapping[str, Any]], fmt: str = "table") -> str:
+    """Rows (dicts with the same keys) as :func:`~workbench.cli.common.format_table` renders a table."""
+    import pyarrow as pa
+
+    return format_table(pa.Table.from_pylist(list(rows)), fmt)
+
+
+def status_line(res: IngestResult) -> str:
+    """One input's line of ``workbench ingest``: status, path, run id, counts, warnings."""
+    label = _STATUS_LABELS[res.status]
+    if res.status == "failed":
+        return f"{label:8} {res.message}"
+    counts = f"frames={res.n_frames} wrench={res.n_wrench}"
+    if res.n_obstacles is not None:
+        counts += f" obstacles={res.n_obstacles}"
+    if res.n_pushes is not None:
+        counts += f" pushes={res.n_pushes}"
+    read = f"read={res.n_read}" + (f"/{res.n_announced}" if res.n_announced is not None else "")
+    head = f"{label:8} {res.path}  run={res.run_id}"
+    if res.status == "exists":
+        return f"{head}  {res.message}"
+    tail = f"  {counts} {read} ({res.seconds:.1f} s)"
+    if res.warnings:
+        tail += "\n         warning: " + "\n         warning: ".join(res.warnings)
+    return head + tail
+
+
+def feature_line(r: FeatureRunResult) -> str:
+    """One run's line of ``workbench features``."""
+    return (f"{r.status:8} {r.run_id}  frames={r.n_frames} obstacles={r.n_obstacles} "
+            f"({r.seconds:.1f} s) {r.message}")
+
+
+def bag_text(bi: BagInfo) -> str:
+    """One bag as ``workbench info`` prints it (like ``rosbag info``), ending in a blank line."""
+    s = bi.summary
+    announced = f" (announced {s.n_announced})" if s.n_announced is not None else ""
+    lines = [
+        f"path:        {s.path}",
+        f"format:      {s.format} (storage {s.storage}, compression {s.compression})",
+        f"size:        {s.size_bytes:,} bytes in {len(s.files)} file(s)",
+        f"duration:    {bi.duration_s:.3f} s",
+        f"messages:    {bi.n_messages}{announced}",
+        f"health:      {bi.health}",
+    ]
+    lines += [f"  warning: {w}" for w in bi.warnings]
+    lines.append("topics:")
+    width = max((len(t.topic) for t in bi.topics), default=0)
+    twidth = max((len(t.msgtype) for t in bi.topics), default=0)
+    for t in bi.topics:
+        rate = f"{t.rate_hz:8.2f} Hz" if t.rate_hz is not None else " " * 11
+        note = "" if t.decodable else f"  (not decodable: {t.note})"
+        conns = f"  {t.n_connections} connections" if t.n_connections > 1 else ""
+        lines.append(f"  {t.topic:{width}}  {t.msgtype:{twidth}}  {t.n_messages:8d} msgs {rate}{conns}{note}")
+    return "\n".join(lines) + "\n"
+
+
+def fit_text(res: FitResult) -> str:
+    """The evaluation of ``workbench fit``: both splits, the CV, the coefficients, the model file."""
+    from workbench.app.model import collinearity_note
+
+    ev = res.evaluation
+    lines = [f"{ev.estimator} on {ev.n_rows} frames of {ev.n_runs} runs ({ev.n_dropped_rows} rows with NaN "
+             "features left out)"]
+    for kind, s in ev.splits.items():
+        m = s.metrics
+        lines.append(f"  {kind:6} split: train {s.n_train} / test {s.n_test} rows, shared runs "
+                     f"{s.shared_runs}; R2 {m['r2']:.3f}  MAE {m['mae']:.2f} N  RMSE {m['rmse']:.2f} N  "
+                     f"coverage 68/95 {m['coverage_68']:.2f}/{m['coverage_95']:.2f}  "
+                     f"accuracy {m['accuracy']:.2f}  F1 {m['f1']:.2f}")
+    if ev.cv is not None:
+        cv = ev.cv
+        lines.append(f"  grouped {len(cv.folds)}-fold CV: R2 {cv.mean['r2']:.3f} +- {cv.std['r2']:.3f}, "
+                     f"MAE {cv.mean['mae']:.2f} N")
+    for name, c in ev.coefficients.items():
+        lines.append(f"  {name:12} {c.coef:+9.3f} +- {c.std:.3f} N/sd   ({c.coef_original:+.4g} +- "
+                     f"{c.std_original:.3g} N per unit)   VIF {c.vif:.3g}")
+    note = collinearity_note(ev.coefficients)
+    if note:
+        lines.append(note)
+    lines.append(f"model {res.model.model_id} written to {res.path}")
+    return "\n".join(lines)
+
+
+def report_text(result: ReportResult) -> str:
+    """What ``workbench report`` made: counts, the sections without data, the files to open."""
+    ctx, files = result.context, result.files
+    missing = [s for s in ctx.sections if s.missing]
+    lines = [f"Report of {ctx.n_runs} runs, {ctx.n_frames} frames in {result.seconds:.1f} s: "
+             f"{len(files.figures) // 2} figures, {len(files.data)} CSV files, {len(missing)} section(s) "
+             "without data"]
+    lines += [f"  {s.number}. {s.title}: {s.missing}" for s in missing]
+    if files.pdf is not None:
+        lines.append(f"PDF: {files.pdf} ({files.n_pages} pages)")
+    lines.append(f"Open: {files.main}")
+    return "\n".join(lines)
+
+
+def _coefficient_line(coefs: Mapping[str, Any]) -> str:
+    return "Standardised coefficients (N per std of the feature): " + ", ".join(
+        f"{name} {c['coef']:+.2f}±{c['std']:.2f}" for name, c in coefs.items() if isinstance(c, dict)
+        and isinstance(c.get("coef"), float))
+
+
+def demo_text(res: DemoResult) -> str:
+    """The demo's closing summary: the runs, the model's metrics and coefficients, times, files."""
+    from workbench.app.model import collinearity_note
+
+    m = res.metrics
+    lines = ["\nRuns in the store:", format_rows(res.summary),
+             f"\nModel ({m.get('split')} split, {m.get('n_train')} train / {m.get('n_test')} test frames): "
+             + ", ".join(f"{k} {m[k]:.3g}" for k in _DEMO_METRICS if isinstance(m.get(k), float))]
+    coefs = m.get("coefficients", {})
+    if coefs:
+        lines.append(_coefficient_line(coefs))
+        note = collinearity_note(coefs)
+        if note:
+            lines.append(note.strip())
+    lines += [f"Model file: {res.model}",
+              "\nStage times: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stage_s.items()),
+              f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})"]
+    if res.report is not None:
+        lines.append(f"Report: open {res.report}")
+    return "\n".join(lines)
