@@ -60,7 +60,12 @@ if ! .venv/bin/uv --version 2>/dev/null | grep -qx "uv $uv_version.*"; then
     --require-hashes -r "$bootstrap"
 fi
 export UV_PYTHON_DOWNLOADS=never UV_PROJECT_ENVIRONMENT=.venv
-.venv/bin/uv sync --frozen --extra dev --python .venv/bin/python -q
+# --compile-bytecode: every installed module's .pyc written now. Where PYTHONDONTWRITEBYTECODE is
+# set (CI images often do), Python reads .pyc files but never writes them, and each process would
+# otherwise compile some 600 modules from source again: about 3 s per command (measured: a 2-bag
+# `ingest --jobs 2` 8.6 s -> 3.5 s).
+.venv/bin/uv sync --frozen --extra dev --python .venv/bin/python -q --compile-bytecode
+.venv/bin/python -m compileall -q workbench >/dev/null
 
 # Compile the perception loops once, into the package's numba cache (workbench/features/__pycache__),
 # so that no command pays the 15 to 20 s compile (and no two workers pay it at once).
