@@ -1,6 +1,13 @@
 """Core: the error root, declared parameter constraints, config loading, optional-dependency gate."""
 
-from workbench.core.config import SECTIONS, config_from_mapping, config_hash, config_to_dict, load_config
+from workbench.core.config import (
+    SECTIONS,
+    config_from_mapping,
+    config_hash,
+    config_to_dict,
+    load_config,
+    read_config_file,
+)
 from workbench.core.deps import require
 from workbench.core.errors import (
     AnalysisError,
@@ -39,6 +46,7 @@ __all__ = [
     "config_hash",
     "config_to_dict",
     "load_config",
+    "read_config_file",
     "require",
     "validate_dataclass",
 ]

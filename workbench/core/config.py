@@ -20,7 +20,8 @@ from typing import Any, TypeVar
 
 from workbench.core.errors import ConfigError
 
-__all__ = ["SECTIONS", "config_from_mapping", "config_hash", "config_to_dict", "load_config"]
+__all__ = ["SECTIONS", "config_from_mapping", "config_hash", "config_to_dict", "load_config",
+           "read_config_file"]
 
 T = TypeVar("T")
 
@@ -28,6 +29,24 @@ T = TypeVar("T")
 #: not in this list is an error (a misspelt ``[featurs]`` would otherwise leave every default in use).
 SECTIONS: tuple[str, ...] = ("ingest", "frames", "features", "push", "dataset", "model", "labels", "sim",
                              "replay")
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """The sections of a TOML config file; :class:`ConfigError` (one line naming the file) when it is
+    missing, unreadable, not TOML, or has a section no use case reads."""
+    try:
+        with Path(path).open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: config file not found") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML ({err})") from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read config ({err.strerror})") from err
+    unknown = sorted(set(data) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(f"{path}: unknown section [{unknown[0]}] (sections: {', '.join(SECTIONS)})")
+    return data
 
 
 def load_config(cls: type[T], path: Path | None = None, overrides: Mapping[str, Any] | None = None,
@@ -43,19 +62,8 @@ def load_config(cls: type[T], path: Path | None = None, overrides: Mapping[str, 
     where = "defaults"
     if path is not None:
         where = str(path)
-        try:
-            with Path(path).open("rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError as err:
-            raise ConfigError(f"{path}: config file not found") from err
-        except tomllib.TOMLDecodeError as err:
-            raise ConfigError(f"{path}: not valid TOML ({err})") from err
-        except OSError as err:
-            raise ConfigError(f"{path}: cannot read config ({err.strerror})") from err
+        data = read_config_file(path)
         if section is not None:
-            unknown = sorted(set(data) - set(SECTIONS))
-            if unknown:
-                raise ConfigError(f"{path}: unknown section [{unknown[0]}] (sections: {', '.join(SECTIONS)})")
             sub = data.get(section, {})
             if not isinstance(sub, dict):
                 raise ConfigError(f"{path}: [{section}] must be a table")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -26,12 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from workbench.core import (
-    SECTIONS,
     ConfigError,
     Interval,
     config_from_mapping,
     config_hash,
     config_to_dict,
+    read_config_file,
     validate_dataclass,
 )
 from workbench.store import write_text_atomic
@@ -253,18 +252,7 @@ def calibration_names(names: Iterable[str]) -> tuple[str, ...]:
 
 def _replay_table(path: Path) -> dict[str, Any]:
     """The ``[replay]`` table of a TOML file ({} when it has none)."""
-    try:
-        with Path(path).open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError as err:
-        raise ConfigError(f"{path}: config file not found") from err
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: not valid TOML ({err})") from err
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read config ({err.strerror})") from err
-    unknown = sorted(set(doc) - set(SECTIONS))
-    if unknown:
-        raise ConfigError(f"{path}: unknown section [{unknown[0]}] (sections: {', '.join(SECTIONS)})")
+    doc = read_config_file(path)
     table = doc.get("replay", {})
     if not isinstance(table, dict):
         raise ConfigError(f"{path}: [replay] must be a table")
