@@ -56,7 +56,7 @@ def test_a_bad_value_is_one_line_listing_the_allowed_values_and_nothing_is_writt
 def test_an_unknown_run_or_nothing_to_set_is_a_usage_error(cli: Cli, store_root: Path) -> None:
     unknown = cli("label", "set", "no_such_run", "--terrain", "flat", "--store", store_root)
     assert unknown.code == 2
-    assert "no run matches 'no_such_run'" in unknown.err
+    assert "no run 'no_such_run' in the store" in unknown.err
     nothing = cli("label", "set", "flat_rock1_run001", "--store", store_root)
     assert nothing.code == 2
     assert "nothing to set" in nothing.err
@@ -137,7 +137,7 @@ def test_an_import_with_one_bad_row_writes_nothing(cli: Cli, store_root: Path, t
     res = cli("label", "import", csv, "--store", store_root)
     assert res.code == 2
     assert "row 4: bad terrain 'sideways'" in res.err
-    assert "row 5: no run matches 'nobody'" in res.err
+    assert "row 5: no run 'nobody' in the store" in res.err
     assert "nothing was written" in res.err
     assert events(store_root) == 0
 

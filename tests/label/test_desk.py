@@ -37,7 +37,7 @@ def test_a_run_is_found_by_id_prefix_file_name_stem_or_path(desk: LabelDesk) -> 
 
 
 def test_an_unknown_or_too_short_name_is_refused_with_a_hint(desk: LabelDesk) -> None:
-    with pytest.raises(UnknownRunError, match="no run matches 'nope'"):
+    with pytest.raises(UnknownRunError, match="no run 'nope' in the store at "):
         desk.resolve("nope")
     with pytest.raises(UnknownRunError, match="at least 4 characters"):
         desk.resolve(desk.runs()[0].run_id[:2])

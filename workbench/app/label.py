@@ -1,7 +1,8 @@
 """The label use cases: set, show, list, history, undo, import, export, from-names, serve.
 
-Runs are named by id, id prefix or source file name. Every write is one transaction in the store's
-label database (all or nothing) and records its author; an error anywhere in a batch writes nothing.
+Runs are named by id, id prefix, bag name or path (the store's resolver). Every write is one
+transaction in the store's label database (all or nothing) and records its author; an error anywhere
+in a batch writes nothing.
 The vocabulary is the built-in one extended by the ``[labels]`` section of an optional config file.
 """
 
@@ -33,7 +34,7 @@ from workbench.label import (
     read_label_csv,
     write_label_csv,
 )
-from workbench.store import Label, LabelEvent, LabelValue, Store, write_text_atomic
+from workbench.store import RUN_NAMES_VIEW, Label, LabelEvent, LabelValue, Store, write_text_atomic
 
 __all__ = [
     "ChangeReport",
@@ -208,13 +209,13 @@ def list_labels(store_root: Path, *, unlabelled: bool = False, where: str | None
     store = Store.open(store_root, readonly=True)
     done = " AND ".join(f"l.{f} IS NOT NULL" for f in REQUIRED_FIELDS)
     inner = (
-        "SELECT r.run_id, regexp_replace(r.source_path, '^.*[/\\\\]', '') AS name, r.health, "
+        "SELECT r.run_id, n.name, r.health, "
         "l.terrain, l.rock, l.outcome, coalesce(l.valid, true) AS valid, "
         "(l.window_start_ns - r.start_ns) / 1e9 AS window_start_s, "
         "(l.window_end_ns - r.start_ns) / 1e9 AS window_end_s, l.note, (" + done + ") AS labelled, "
         "l.window_start_ns, l.window_end_ns, l.updated_at_ns, l.author, coalesce(l.version, 0) AS version, "
         "r.source_path, r.format, r.duration_s "
-        "FROM runs r LEFT JOIN labels l USING (run_id)"
+        f"FROM runs r JOIN {RUN_NAMES_VIEW} n USING (run_id) LEFT JOIN labels l USING (run_id)"
     )
     conditions = []
     if unlabelled:

@@ -239,11 +239,13 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     Runs whose features for this config already exist are skipped unless ``force``. A source that
     moved or changed (its size differs from the stored one) is reported, not read. A run whose
     features cannot be computed (an error of :data:`~workbench.app.faults.RUN_FAULTS`, from reading
-    its bag or from a feature kernel) is a ``failed`` result and the other runs go on.
+    its bag or from a feature kernel) is a ``failed`` result and the other runs go on. ``run_ids``
+    are names of runs (ids, id prefixes, bag names or paths; see
+    :meth:`~workbench.store.Store.resolve_runs`); a name that matches no run or several raises.
     """
     store = Store.open(store_root)
     known = store.run_ids()
-    wanted = list(run_ids) if run_ids else known
+    wanted = store.resolve_runs(run_ids) if run_ids else known
     work = functools.partial(_features_for_run, store, known=known, config=config, force=force)
     return run_each(wanted, work, on_result=on_result, on_fault=_failed)
 

@@ -96,16 +96,15 @@ def compute_push_events(store_root: Path, config: PushConfig | None = None,
     """Detect and store the push events of ``run_ids`` (default: every run) in the store.
 
     Returns one result per run in order (``on_result`` sees each as it finishes); a run whose
-    detection fails is a ``failed`` result and the others go on. Raises
-    :class:`~workbench.core.errors.StoreError` for a missing store or an unknown run id.
+    detection fails is a ``failed`` result and the others go on. ``run_ids`` are names of runs (ids,
+    id prefixes, bag names or paths; see :meth:`~workbench.store.Store.resolve_runs`). Raises
+    :class:`~workbench.core.errors.StoreError` for a missing store or a name that matches no run or
+    several.
     """
     cfg = config or PushConfig()
     key = config_hash(cfg)
     store = Store.open(store_root)
-    ids = store.run_ids() if run_ids is None else list(run_ids)
-    for run_id in ids:
-        if not store.has_run(run_id):
-            store.table("runs", [run_id])  # raises the store's "no run" error
+    ids = store.run_ids() if run_ids is None else store.resolve_runs(run_ids)
 
     def failed(run_id: str, err: BaseException) -> PushRunResult:
         why = fault_reason(err)

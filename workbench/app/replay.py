@@ -270,12 +270,14 @@ def replay_runs(
 ) -> list[ReplayOutcome]:
     """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
 
-    Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says why (a
-    worker that died is a ``failed`` outcome too). Results come back in run order; ``on_result``
-    sees each as it is ready.
+    ``run_ids`` are names of runs (ids, id prefixes, bag names or paths: see
+    :meth:`~workbench.store.Store.resolve_runs`, which raises for a name that matches no run or
+    several). Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says
+    why (a worker that died is a ``failed`` outcome too). Results come back in run order;
+    ``on_result`` sees each as it is ready.
     """
     store = Store.open(store_root)
-    ids = list(run_ids) if run_ids else store.run_ids()
+    ids = store.resolve_runs(run_ids) if run_ids else store.run_ids()
     work = functools.partial(_replay_one, str(store.root), params=params, truth=truth,
                              perception=perception or PerceptionConfig(), write=write)
     return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn",
@@ -329,9 +331,12 @@ def calibrate_runs(
     from the truth sidecars; ``held_out_truth`` does so for the held-out runs (None: as ``truth``), so
     a friction fitted on true geometry can be checked on twins built from the cloud. A run whose
     case cannot be gathered is left out (``skipped`` says why); a :class:`ReplayError` when no fit
-    run is left."""
+    run is left. Runs are named as :func:`replay_runs` says (a name that matches no run or several
+    raises before anything runs)."""
     perc = perception or PerceptionConfig()
     store = Store.open(store_root)
+    run_ids = store.resolve_runs(run_ids)
+    held_out = store.resolve_runs(held_out)
     problems: dict[str, str] = {}
     fit_cases = _cases(store, run_ids, truth, perc, problems)
     if not fit_cases:

@@ -274,7 +274,8 @@ def _traces(env: _Env) -> Section:
             traces.append(_run_trace(env, run, *samples[run], events))
         except RUN_FAULTS as err:
             env.skip(run, "report", f"force trace: {fault_reason(err)}")
-    return traces_section(have, traces, trace_points=env.cfg.trace_points, max_traces=env.cfg.max_traces)
+    return traces_section(have, traces, trace_points=env.cfg.trace_points, max_traces=env.cfg.max_traces,
+                          names=data.run_names(env.con, chosen))
 
 
 def _run_trace(
@@ -306,7 +307,8 @@ def _replay(env: _Env) -> Section:
     chosen = choose_replays(rows, env.cfg.max_traces)
     samples = data.replay_samples(env.con, chosen)
     return replay_section(
-        rows, chosen, samples, trace_points=env.cfg.trace_points, max_traces=env.cfg.max_traces
+        rows, chosen, samples, trace_points=env.cfg.trace_points, max_traces=env.cfg.max_traces,
+        names=data.run_names(env.con, [r for r, _ in chosen]),
     )
 
 

@@ -16,7 +16,7 @@ from workbench.analysis import PushabilityModel, build_dataset, resolve_features
 from workbench.app.model import ModelSetup
 from workbench.core import AnalysisError, UsageError, WorkbenchError, config_from_mapping, config_hash
 from workbench.report import QualityInputs, StageOutputs
-from workbench.store import Store, sql_list, sql_string
+from workbench.store import RUN_NAMES_VIEW, Store, sql_list, sql_string
 
 if TYPE_CHECKING:
     import duckdb
@@ -33,6 +33,7 @@ __all__ = [
     "rows",
     "run_f_max",
     "run_frames",
+    "run_names",
     "run_totals",
     "runs_with_events",
     "select_runs",
@@ -68,16 +69,17 @@ def select_runs(
     con: duckdb.DuckDBPyConnection, store: Store, run_ids: Sequence[str], where: str | None
 ) -> list[str]:
     """The run ids of the store (sorted) among ``run_ids`` (all when empty) whose runs row and labels
-    meet the SQL condition ``where`` (on ``runs r`` joined with ``labels l``; None: all)."""
+    meet the SQL condition ``where`` (on ``runs r`` joined with ``labels l``; None: all).
+
+    ``run_ids`` are names of runs: ids, id prefixes, bag names or paths (see
+    :meth:`~workbench.store.Store.resolve_runs`); one that matches no run or several raises."""
     import duckdb
 
     all_ids = [str(r[0]) for r in con.execute("SELECT run_id FROM runs ORDER BY run_id").fetchall()]
     ids = all_ids
     if run_ids:
-        missing = [r for r in run_ids if r not in set(all_ids)]
-        if missing:
-            raise UsageError(f"no run {missing[0]!r} in the store at {store.root}")
-        ids = [r for r in all_ids if r in set(run_ids)]
+        wanted = set(store.resolve_runs(run_ids))
+        ids = [r for r in all_ids if r in wanted]
     if where:
         from workbench.store import check_read_only
 
@@ -96,6 +98,12 @@ def select_runs(
             ) from err
         ids = [r for r in ids if r in found]
     return ids
+
+
+def run_names(con: duckdb.DuckDBPyConnection, run_ids: Sequence[str]) -> dict[str, str]:
+    """Run id -> bag name (the ``run_names`` view's ``name``) of each of ``run_ids`` in the store."""
+    found = rows(con, f"SELECT run_id, name FROM {RUN_NAMES_VIEW} WHERE run_id IN ({sql_list(run_ids)})")
+    return {str(r["run_id"]): str(r["name"]) for r in found}
 
 
 def push_hash(con: duckdb.DuckDBPyConnection, model: PushabilityModel | None) -> str | None:

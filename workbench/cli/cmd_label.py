@@ -1,8 +1,8 @@
 """``workbench label``: label runs by hand from the command line, or serve the labelling page.
 
-Runs are named by id, id prefix or source file name. Errors become one line through the CLI's
-boundary (bad values list the allowed ones; exit status 2). Registered in :mod:`workbench.cli.main`
-with ``app.add_typer(label_app, name="label")``.
+Runs are named by id, id prefix, bag name or path (the store's resolver). Errors become one line
+through the CLI's boundary (bad values list the allowed ones; exit status 2). Registered in
+:mod:`workbench.cli.main` with ``app.add_typer(label_app, name="label")``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ label_app = typer.Typer(
     rich_markup_mode=None,
 )
 
-RunArg = Annotated[str, typer.Argument(help="Run id, a unique prefix of it, or the run's source file name.")]
+RunArg = Annotated[str, typer.Argument(help="Run id, a unique prefix of it, the bag name (with or without "
+                                            "the suffix) or the bag's path.")]
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML config; its [labels] section extends "
                                                                  "the vocabulary.")]
 AuthorOpt = Annotated[str | None, typer.Option("--author", envvar="WORKBENCH_AUTHOR",

@@ -21,7 +21,9 @@ if TYPE_CHECKING:
 
 __all__ = ["register"]
 
-RunsArg = Annotated[list[str], typer.Argument(help="Run ids to replay (with --calibrate: to fit on).")]
+_NAMING = "a run id, a unique id prefix, the bag name (with or without the suffix) or the bag's path"
+RunsArg = Annotated[list[str], typer.Argument(help=f"Runs to replay (with --calibrate: to fit on), each "
+                                                   f"{_NAMING}.")]
 ParamsOpt = Annotated[Path | None, typer.Option("--params", help="Replay parameter file ([replay] TOML).")]
 TruthOpt = Annotated[bool, typer.Option("--truth", help=(
     "Build the twin from the simulated run's truth sidecar."))]
@@ -31,7 +33,8 @@ CalibrateOpt = Annotated[bool, typer.Option("--calibrate", help="Fit --param par
 ParamOpt = Annotated[list[str] | None, typer.Option("--param", help=(
     "Parameter to calibrate (repeatable): physics.mu_static (default), physics.mu_kinetic, "
     "physics.tool_mu, arm.kp_n_m, mass_scale."))]
-HeldOutOpt = Annotated[list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on.")]
+HeldOutOpt = Annotated[list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on "
+                                                                       "(named as the runs are).")]
 HeldOutCloudOpt = Annotated[bool, typer.Option("--held-out-cloud", help=(
     "Build the held-out twins from the cloud even with --truth (calibrate on true geometry, check on "
     "perceived)."))]

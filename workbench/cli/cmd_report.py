@@ -34,7 +34,9 @@ def report(
         Path | None, typer.Option("--out", help="Output folder [default: reports/<store name>/].")
     ] = None,
     runs: Annotated[
-        list[str] | None, typer.Option("--runs", help="Run ids (repeatable or comma-separated).")
+        list[str] | None,
+        typer.Option("--runs", help="Runs: ids, id prefixes, bag names or paths (repeatable or "
+                                    "comma-separated)."),
     ] = None,
     where: Annotated[
         str | None,

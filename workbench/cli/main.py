@@ -32,6 +32,9 @@ from workbench.core.errors import WorkbenchError
 __all__ = ["app", "main"]
 
 
+_RUNS_HELP = ("Repeatable or comma-separated; a run is named by its id, a unique id prefix, its bag name "
+             "(with or without the suffix) or the bag's path.")
+
 app = typer.Typer(
     name="workbench",
     help="Rock Pushability Workbench: ingest robot bags, compute features, learn pushability.",
@@ -92,8 +95,8 @@ def ingest(
 @app.command()
 def features(
     store: StoreOpt = DEFAULT_STORE,
-    runs_: Annotated[list[str] | None, typer.Option("--runs", help="Run ids (default: every run).")]
-    = None,
+    runs_: Annotated[list[str] | None,
+                     typer.Option("--runs", help=f"Runs (default: every run). {_RUNS_HELP}")] = None,
     config: Annotated[Path | None, typer.Option("--config", help="TOML config ([features], [frames]).")]
     = None,
     profile: Annotated[str | None, typer.Option("--profile", help="paper (default) or study-code.")]
@@ -108,7 +111,7 @@ def features(
 
     cfg = load_perception_config(config, profile)
     typer.echo(f"feature config {cfg.key}")
-    results = compute_features(store, cfg, runs_, force=force,
+    results = compute_features(store, cfg, split_list(runs_), force=force,
                                on_result=lambda r: typer.echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
@@ -142,10 +145,10 @@ def runs(
     store: StoreOpt = DEFAULT_STORE,
     json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array of run objects.")] = False,
 ) -> int:
-    """List the runs in the store."""
+    """List the runs in the store: short id, bag name, source, extent and health (--json: full ids)."""
     from workbench.app.catalog import list_runs
 
-    table = list_runs(store)
+    table = list_runs(store, short_ids=not json_out)
     typer.echo(format_table(table, "json" if json_out else "table"))
     return EXIT_OK
 
@@ -175,7 +178,8 @@ def query(
         "--allow-write", help="Run any DuckDB statement (COPY TO, ATTACH, INSTALL, files anywhere). "
         "Risky: it can overwrite or empty the store's own files.")] = False,
 ) -> int:
-    """Run SQL over the store's tables (runs, topics, frames, wrench, obstacles, push_events, labels, ...).
+    """Run SQL over the store's tables (runs, topics, frames, wrench, obstacles, push_events, labels, ...);
+    run_names has each run's short_id and bag name (join it on run_id).
 
     Read-only by default: statements that write files, attach databases, install extensions or read
     files outside the store are refused (exit 2)."""
@@ -192,11 +196,13 @@ def export(
     store: StoreOpt = DEFAULT_STORE,
     fmt: Annotated[FileFormat, typer.Option("--format", help="parquet, csv or json.")]
     = FileFormat.parquet,
+    runs_: Annotated[list[str] | None, typer.Option("--runs", help=f"Only these runs' rows. {_RUNS_HELP}")]
+    = None,
 ) -> int:
-    """Write one table of the store to a file."""
+    """Write one table of the store (or the rows of --runs) to a file."""
     from workbench.app.catalog import export_table
 
-    n = export_table(store, table, fmt.value, out)
+    n = export_table(store, table, fmt.value, out, runs=split_list(runs_))
     typer.echo(f"wrote {n} rows of {table} to {out}")
     return EXIT_OK
 

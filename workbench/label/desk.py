@@ -11,7 +11,6 @@ from __future__ import annotations
 import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Final
 
 import numpy as np
@@ -23,21 +22,30 @@ from workbench.core import LabelError, StoreError
 from workbench.label.cloud import Box3, classify_points, quaternion_matrix, to_parent
 from workbench.label.trace import ForceTrace, force_trace
 from workbench.label.vocabulary import REQUIRED_FIELDS, LabelInputError, Vocabulary
-from workbench.store import TABLES, Label, LabelChange, LabelEvent, Store, WriteResult
+from workbench.store import (
+    BAG_SUFFIXES,
+    TABLES,
+    AmbiguousRunError,
+    Label,
+    LabelChange,
+    LabelEvent,
+    RunName,
+    RunNotFoundError,
+    Store,
+    WriteResult,
+    bag_name,
+    bag_stem,
+    resolve_run,
+)
 
 __all__ = ["BAG_SUFFIXES", "CloudFrame", "LabelDesk", "PushMark", "RunInfo", "UnknownRunError"]
-
-BAG_SUFFIXES: Final = (".bag", ".mcap", ".db3")
-"""Suffixes dropped from a source file name to get the name a run is known by."""
-MIN_PREFIX: Final = 4
-"""Shortest run id prefix that names a run (shorter ones match too much by accident)."""
 
 _TARGET_FEATURES: Final = ("volume_m3", "shape_score", "shape_rms", "theta_rad", "slope_rad", "g",
                            "vpp_class", "dx", "dy", "dz", "n_points")
 
 
 class UnknownRunError(LabelInputError):
-    """No run of the store matches the id, prefix or file name given."""
+    """No run of the store matches the id, prefix, bag name or path given."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,14 +103,6 @@ class CloudFrame:
     obstacles: tuple[Mapping[str, object], ...] = field(default_factory=tuple)
 
 
-def _stem(path: str) -> str:
-    name = Path(path).name
-    for suffix in BAG_SUFFIXES:
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return name
-
-
 def _run_info(row: Mapping[str, object]) -> RunInfo:
     source = str(row["source_path"])
     warnings = row.get("warnings") or []
@@ -114,7 +114,7 @@ def _run_info(row: Mapping[str, object]) -> RunInfo:
 
     duration = row.get("duration_s")
     return RunInfo(
-        run_id=str(row["run_id"]), source_path=source, name=Path(source).name, stem=_stem(source),
+        run_id=str(row["run_id"]), source_path=source, name=bag_name(source), stem=bag_stem(source),
         format=str(row["format"]), start_ns=opt_int("start_ns"), end_ns=opt_int("end_ns"),
         duration_s=None if duration is None else float(duration),  # type: ignore[arg-type]
         health=str(row["health"]), warnings=tuple(str(w) for w in warnings),
@@ -161,30 +161,18 @@ class LabelDesk:
         return info
 
     def resolve(self, token: str) -> RunInfo:
-        """The run meant by ``token``: a run id, a unique prefix of one (:data:`MIN_PREFIX` characters or
-        more), or the run's source file name (with or without its suffix) or path. Raises
-        :class:`UnknownRunError` or, when several runs match, :class:`LabelInputError` listing them."""
+        """The run meant by ``token``: a run id, a unique prefix of one, the run's bag name (with or
+        without its suffix) or a path to its bag, by the store's rules (:mod:`workbench.store.runs`).
+        Raises :class:`UnknownRunError` or, when several runs match, :class:`LabelInputError` listing
+        them."""
         runs = self._catalogue()
-        token = token.strip()
-        if token in runs:
-            return runs[token]
-        by_name = [r for r in runs.values()
-                   if token in (r.name, r.stem, r.source_path) or (Path(token).is_absolute()
-                                                                   and Path(token) == Path(r.source_path))]
-        matches = by_name or [r for r in runs.values()
-                              if len(token) >= MIN_PREFIX and r.run_id.startswith(token)]
-        if len(matches) == 1:
-            return matches[0]
-        if not matches:
-            short = len(token) < MIN_PREFIX
-            hint = f" (an id prefix needs at least {MIN_PREFIX} characters)" if short else ""
-            raise UnknownRunError(f"no run matches {token!r} (by id, id prefix or file name) in the store at "
-                                  f"{self.store.root}{hint}; see 'workbench label list'")
-        ranked = sorted(matches, key=lambda r: r.run_id)
-        shown = ", ".join(f"{r.run_id[:12]} ({r.name})" for r in ranked[:5])
-        more = f" and {len(matches) - 5} more" if len(matches) > 5 else ""
-        raise LabelInputError(f"{token!r} matches {len(matches)} runs: {shown}{more}; give more of the "
-                              "run id")
+        names = [RunName(r.run_id, r.source_path) for r in runs.values()]
+        try:
+            return runs[resolve_run(token, names, where=f"the store at {self.store.root}")]
+        except RunNotFoundError as err:
+            raise UnknownRunError(str(err)) from err
+        except AmbiguousRunError as err:
+            raise LabelInputError(str(err)) from err
 
     # -- labels ----------------------------------------------------------------------------------
 

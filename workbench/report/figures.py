@@ -291,6 +291,12 @@ def _volume(section: Section) -> list[ReportFigure]:
     )
 
 
+def _panel_title(run: object, rows: Sequence[Mapping[str, Any]]) -> str:
+    """A run's panel title: its bag name, else the start of its id."""
+    name = rows[0].get("name") if rows else None
+    return str(name) if name else str(run)[:12]
+
+
 def _grid(n: int) -> tuple[int, int]:
     cols = min(4, max(n, 1))
     return math.ceil(n / cols), cols
@@ -312,7 +318,7 @@ def _traces(section: Section) -> list[ReportFigure]:
             ax.axvspan(_f(e["onset_s"]), _f(e["end_s"]), color=colour(1), alpha=0.2)
             ax.axvline(_f(e["onset_s"]), color=colour(2), linestyle="--", linewidth=1.0)
             ax.plot([e["peak_s"]], [e["peak_force_n"]], "v", color=colour(5), markersize=6)
-        ax.set_title(str(run)[:12], fontsize=9)
+        ax.set_title(_panel_title(run, rr), fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("|F| (N)")
     for ax in axes[len(runs) :]:
@@ -477,7 +483,7 @@ def _replay(section: Section) -> list[ReportFigure]:
         ts = [r["t_s"] for r in rr]
         ax.plot(ts, [r["f_log_n"] for r in rr], color=colour(0), label="logged")
         ax.plot(ts, [r["f_sim_n"] for r in rr], color=colour(5), linestyle="--", label="twin")
-        ax.set_title(str(run)[:12], fontsize=9)
+        ax.set_title(_panel_title(run, rr), fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("push force (N)")
     if runs:

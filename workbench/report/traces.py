@@ -74,10 +74,21 @@ def run_trace(
     return RunTrace(run_id, tuple(trace_rows), tuple(event_rows), int(t_ns.size))
 
 
+def _named(trace_rows: Sequence[Mapping[str, Any]], names: Mapping[str, str]) -> list[dict[str, Any]]:
+    """The rows with the run's bag name (``name``, None when ``names`` does not know the run)."""
+    return [{**r, "name": names.get(r["run_id"])} for r in trace_rows]
+
+
 def traces_section(
-    wrench_runs: Sequence[str], traces: Sequence[RunTrace], *, trace_points: int, max_traces: int
+    wrench_runs: Sequence[str],
+    traces: Sequence[RunTrace],
+    *,
+    trace_points: int,
+    max_traces: int,
+    names: Mapping[str, str] | None = None,
 ) -> Section:
-    """The force traces of the drawn runs (``traces``, in order) of the ``wrench_runs``."""
+    """The force traces of the drawn runs (``traces``, in order) of the ``wrench_runs``; ``names``:
+    run id -> bag name, the title of each run's panel (column ``name`` of the ``traces`` table)."""
     if not wrench_runs:
         return Section(
             "traces",
@@ -85,7 +96,7 @@ def traces_section(
             missing="no wrench samples in the selected runs: the bags "
             "have no force-torque topic, or it was not selected at ingest",
         )
-    trace_rows = [row for t in traces for row in t.trace_rows]
+    trace_rows = _named([row for t in traces for row in t.trace_rows], names or {})
     event_rows = [row for t in traces for row in t.event_rows]
     n_samples = sum(t.n_samples for t in traces)
     caption = (
@@ -101,7 +112,7 @@ def traces_section(
         "traces",
         caption,
         (
-            DataTable.from_records("traces", ("run_id", "t_s", "force_n"), trace_rows),
+            DataTable.from_records("traces", ("run_id", "name", "t_s", "force_n"), trace_rows),
             DataTable.from_records(
                 "events",
                 ("run_id", "event", "onset_s", "peak_s", "end_s", "peak_force_n", "f_max_n"),
@@ -130,12 +141,14 @@ def replay_section(
     *,
     trace_points: int,
     max_traces: int,
+    names: Mapping[str, str] | None = None,
 ) -> Section:
     """The replays' metrics and the traces of the ``chosen`` ones.
 
     ``replays``: one row per replay (``run_id``, ``params_hash``, ``status``, ``rmse_n``, ... as the
     ``replays`` table), by run id; ``samples``: run id -> the chosen replay's samples (``stamp_ns``,
-    ``f_log_n``, ``f_sim_n``) in time order."""
+    ``f_log_n``, ``f_sim_n``) in time order; ``names``: run id -> bag name, the title of each run's
+    panel (column ``name`` of the ``replay_traces`` table)."""
     if not replays:
         return Section(
             "replay",
@@ -153,6 +166,7 @@ def replay_section(
         trace_rows += [
             {
                 "run_id": run,
+                "name": (names or {}).get(run),
                 "t_s": (d["stamp_ns"] - t0) / 1e9,
                 "f_log_n": d["f_log_n"],
                 "f_sim_n": d["f_sim_n"],
@@ -171,7 +185,9 @@ def replay_section(
     tables = [DataTable.from_records("replay_metrics", tuple(replays[0]), replays)]
     if trace_rows:
         tables.append(
-            DataTable.from_records("replay_traces", ("run_id", "t_s", "f_log_n", "f_sim_n"), trace_rows)
+            DataTable.from_records(
+                "replay_traces", ("run_id", "name", "t_s", "f_log_n", "f_sim_n"), trace_rows
+            )
         )
         return Section("replay", caption, tuple(tables))
     missing = "no replay compared a run (no status ok); see the metrics table"

@@ -16,6 +16,12 @@ the current labels are the ``labels`` view of every DuckDB connection::
 
     store.labels.write([LabelChange(run_id, "terrain", "flat")], author="ana", source="cli set")
     store.query("SELECT run_id, terrain, valid FROM labels")
+
+Runs are named by id, unique id prefix, bag name or path through one resolver
+(:mod:`workbench.store.runs`); the ``run_names`` view gives each run's short id and bag name::
+
+    store.resolve_runs(["sim_uphill_rock3_run003", "c7f8f9a2"])  # -> two run ids
+    store.query("SELECT n.name, r.health FROM runs r JOIN run_names n USING (run_id)")
 """
 
 from workbench.store.atomic import (
@@ -43,6 +49,20 @@ from workbench.store.labels import (
     labels_document,
 )
 from workbench.store.layout import STORE_FILE
+from workbench.store.runs import (
+    BAG_SUFFIXES,
+    MIN_PREFIX,
+    SHORT_ID_LENGTH,
+    AmbiguousRunError,
+    RunName,
+    RunNameError,
+    RunNotFoundError,
+    bag_name,
+    bag_stem,
+    resolve_run,
+    resolve_runs,
+    short_id,
+)
 from workbench.store.schemas import (
     STORE_SCHEMA_VERSION,
     TABLES,
@@ -53,15 +73,20 @@ from workbench.store.schemas import (
     write_schema_files,
 )
 from workbench.store.store import ExportFormat, Store
-from workbench.store.views import QueryRefusedError, check_read_only, sql_list, sql_string
+from workbench.store.views import RUN_NAMES_VIEW, QueryRefusedError, check_read_only, sql_list, sql_string
 from workbench.store.writer import RunWriter
 
 __all__ = [
+    "BAG_SUFFIXES",
     "LABELS_SCHEMA_VERSION",
     "LABEL_FIELDS",
+    "MIN_PREFIX",
+    "RUN_NAMES_VIEW",
+    "SHORT_ID_LENGTH",
     "STORE_FILE",
     "STORE_SCHEMA_VERSION",
     "TABLES",
+    "AmbiguousRunError",
     "Column",
     "ColumnData",
     "ExportFormat",
@@ -74,6 +99,9 @@ __all__ = [
     "LabelValue",
     "Problem",
     "QueryRefusedError",
+    "RunName",
+    "RunNameError",
+    "RunNotFoundError",
     "RunWriter",
     "Scope",
     "Store",
@@ -82,10 +110,15 @@ __all__ = [
     "TableSchema",
     "WriteResult",
     "atomic_path",
+    "bag_name",
+    "bag_stem",
     "check_read_only",
     "label_view_schema",
     "labels_document",
+    "resolve_run",
+    "resolve_runs",
     "set_aside",
+    "short_id",
     "sql_list",
     "sql_string",
     "tables_in_scope",

@@ -6,7 +6,7 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -20,6 +20,7 @@ from workbench.store.atomic import atomic_path, fsync_dir, remove_tree, write_js
 from workbench.store.inputs import InputCache, InputKey
 from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
+from workbench.store.runs import RunName, resolve_runs
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, TableSchema
 from workbench.store.views import (
     QueryRefusedError,
@@ -200,6 +201,30 @@ class Store:
     def has_run(self, run_id: str, scope_key: str | None = None) -> bool:
         """Whether the run (with ``scope_key``: its features under that config) is committed."""
         return layout.unit_dir(self.root, run_id, scope_key).is_dir()
+
+    def run_names(self) -> list[RunName]:
+        """Every committed run's id and bag path (``runs.source_path``), by run id."""
+        data = self.table("runs").select(["run_id", "source_path"]).to_pylist()
+        return sorted((RunName(str(r["run_id"]), str(r["source_path"])) for r in data),
+                      key=lambda r: r.run_id)
+
+    def resolve_runs(self, names: Iterable[str]) -> list[str]:
+        """The ids of the committed runs ``names`` mean, in order, each once: a name is a run id, a
+        unique id prefix, a bag name (with or without its suffix) or a path to the bag (see
+        :mod:`workbench.store.runs`). A :class:`~workbench.store.runs.RunNameError` (a StoreError
+        with exit status 2) for a name that matches no run or several."""
+        wanted = list(names)
+        if not wanted:
+            return []
+        known = set(self.run_ids())
+        if all(n in known for n in wanted):  # plain run ids: no need to read the runs table
+            return list(dict.fromkeys(wanted))
+        return resolve_runs(wanted, self.run_names(), where=f"the store at {self.root}")
+
+    def resolve_run(self, name: str) -> str:
+        """The id of the one committed run ``name`` means (see :meth:`resolve_runs`)."""
+        [run_id] = self.resolve_runs([name])
+        return run_id
 
     def _no_run(self, run_id: str, scope_key: str | None) -> StoreError:
         where = "" if scope_key is None else f" with features under config {scope_key!r}"

@@ -1,17 +1,19 @@
 """DuckDB views over the committed Parquet files, one per table (empty typed views when no file yet),
-and the read-only lockdown of a connection that runs other people's SQL over them."""
+the ``run_names`` view (each run's short id and bag name), and the read-only lockdown of a connection
+that runs other people's SQL over them."""
 
 from __future__ import annotations
 
 import re
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Final
 
 import pyarrow as pa
 
 from workbench.core.errors import StoreError
 from workbench.store import layout
+from workbench.store.runs import SHORT_ID_LENGTH
 from workbench.store.schemas import TABLES, TableSchema
 
 if TYPE_CHECKING:
@@ -19,6 +21,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LABELS_VIEW",
+    "RUN_NAMES_COLUMNS",
+    "RUN_NAMES_VIEW",
     "QueryRefusedError",
     "check_read_only",
     "create_views",
@@ -41,6 +45,18 @@ _SIMPLE = {
 }
 _GLOB_CHARS = frozenset("*?[]{}")
 LABELS_VIEW = "labels"
+
+RUN_NAMES_VIEW: Final = "run_names"
+RUN_NAMES_COLUMNS: Final[tuple[tuple[str, str, str], ...]] = (
+    ("run_id", "run_id", "the run's id (a content hash)"),
+    ("short_id", f"left(run_id, {SHORT_ID_LENGTH})", f"its first {SHORT_ID_LENGTH} characters, as "
+                                                     "'workbench runs' shows it"),
+    ("name", r"regexp_extract(rtrim(source_path, '/\'), '[^/\\]*$')",
+     "the bag name: the file or folder name of source_path (see workbench.store.runs.bag_name)"),
+    ("source_path", "source_path", "absolute path of the input as given at ingest"),
+)
+"""The ``run_names`` view over ``runs``: (column, SQL expression, description). It is computed when
+queried, so the tables, their views and their files do not change; join it on ``run_id``."""
 
 
 def duckdb_type(kind: pa.DataType) -> str:
@@ -92,6 +108,7 @@ def create_views(con: duckdb.DuckDBPyConnection, root: Path) -> None:
     A table with files reads them with ``read_parquet(<glob>, union_by_name = true)`` (the glob is
     expanded at each query); a table without files is an empty view with the schema's columns and
     types. Features tables read all config hashes (the ``config_hash`` column tells them apart).
+    One more view, ``run_names`` (:data:`RUN_NAMES_COLUMNS`), gives each run's short id and bag name.
     """
     for table in TABLES.values():
         source = _source(root, table)
@@ -101,6 +118,8 @@ def create_views(con: duckdb.DuckDBPyConnection, root: Path) -> None:
             cols = ", ".join(_ident(c) for c in table.column_names)
             select = f"SELECT {cols} FROM read_parquet({source}, union_by_name = true)"
         con.execute(f"CREATE OR REPLACE VIEW {_ident(table.name)} AS {select}")
+    names = ", ".join(f"{expr} AS {_ident(name)}" for name, expr, _ in RUN_NAMES_COLUMNS)
+    con.execute(f"CREATE OR REPLACE VIEW {_ident(RUN_NAMES_VIEW)} AS SELECT {names} FROM runs")
 
 
 def register_labels(con: duckdb.DuckDBPyConnection, labels: pa.Table) -> None:
