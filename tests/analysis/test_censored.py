@@ -1,15 +1,19 @@
 """The censored Bayesian model reads a held rock's peak as a lower bound: it recovers a linear law
 that a force limit cuts off, where treating the capped peaks as exact flattens it; scoring treats
-the bounds the same way."""
+the bounds the same way. Its likelihood is computed in log space, finite wherever the optimiser looks,
+and a fit with too few rows for its features stops at a noise floor and says so."""
 
 from __future__ import annotations
+
+import math
+import warnings
 
 import numpy as np
 import pytest
 from sklearn.linear_model import BayesianRidge
 
-from workbench.analysis import FitConfig, decision_metrics, fit_estimator, regression_metrics
-from workbench.analysis.censored import CensoredBayesianRegression
+from workbench.analysis import FitConfig, FitWarning, decision_metrics, fit_estimator, regression_metrics
+from workbench.analysis.censored import CensoredBayesianRegression, _terms
 
 TRUE_W = np.array([6.0, -2.0, 0.0, 3.0])
 TRUE_B = 17.0
@@ -77,11 +81,75 @@ def test_it_plugs_in_by_name_and_takes_the_censoring_from_the_fit() -> None:
 def test_with_fewer_than_two_exact_rows_every_row_is_fitted_as_exact() -> None:
     x, _ = _law(50, 6)
     y = 21.0 + 0.1 * x[:, 0]
-    model = CensoredBayesianRegression().fit(x, y, np.ones(50, dtype=bool))  # every rock held
+    with pytest.warns(FitWarning, match="noise floor"):  # noiseless targets: nothing left to measure
+        model = CensoredBayesianRegression().fit(x, y, np.ones(50, dtype=bool))  # every rock held
     assert not model.used_bounds_
     assert model.n_censored_ == 0
     np.testing.assert_allclose(model.predict(x), BayesianRidge().fit(x, y).predict(x), atol=0.01)
-    assert CensoredBayesianRegression().fit(x, y, np.arange(50) > 1).used_bounds_
+    with pytest.warns(FitWarning):
+        assert CensoredBayesianRegression().fit(x, y, np.arange(50) > 1).used_bounds_
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("s", [1e-8, 1.0, 1e8])
+def test_the_likelihood_is_finite_and_silent_for_any_prediction_and_noise(s: float) -> None:
+    # far below a bound (u down to -1e20), far above it, at it; exact rows far off: log space throughout
+    z = np.array([-1e12, 1e12, 20.0, 3.0, -1e12, 1e12])
+    y = np.array([20.0, 20.0, 20.0, 20.0, 5.0, 5.0])
+    cens = np.array([True, True, True, True, False, False])
+    with np.errstate(all="raise"):
+        nll, gz, g_log_s, hz = _terms(z, y, cens, s)
+    assert np.isfinite(nll)
+    assert np.isfinite(g_log_s)
+    assert np.all(np.isfinite(gz))
+    assert np.all(np.isfinite(hz))
+    assert np.all(hz >= 0)
+    # the inverse Mills ratio phi(u) / Phi(u) is about -u far below the bound, 0 far above it
+    assert gz[0] == pytest.approx(-((20.0 + 1e12) / s) / s, rel=1e-6)
+    assert gz[1] == 0.0
+
+
+def test_the_likelihood_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(8)
+    y = rng.normal(20.0, 3.0, size=12)
+    cens = np.arange(12) % 3 == 0
+    z = y + rng.normal(0.0, 4.0, size=12)
+    s = 2.5
+    _nll, gz, g_log_s, _hz = _terms(z, y, cens, s)
+    h = 1e-6
+    for i in range(12):
+        dz = np.zeros(12)
+        dz[i] = h
+        fd = (_terms(z + dz, y, cens, s)[0] - _terms(z - dz, y, cens, s)[0]) / (2 * h)
+        assert gz[i] == pytest.approx(fd, rel=1e-5, abs=1e-7)
+    fd_s = (_terms(z, y, cens, s * math.exp(h))[0] - _terms(z, y, cens, s * math.exp(-h))[0]) / (2 * h)
+    assert g_log_s == pytest.approx(fd_s, rel=1e-5)
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_exact_targets_it_can_fit_exactly_stop_the_noise_at_its_floor_with_a_warning() -> None:
+    # three runs of five identical frames, four features: two moved, one held. Without a floor on s
+    # the exact runs are fitted exactly and the likelihood grows without limit as s -> 0
+    rng = np.random.default_rng(0)
+    x = np.repeat(rng.normal(size=(3, 4)), 5, axis=0)
+    y = np.repeat([3.0, 7.0, 20.0], 5)
+    held = np.repeat([False, False, True], 5)
+    with pytest.warns(FitWarning, match="noise floor"):
+        model = CensoredBayesianRegression().fit(x, y, held)
+    assert model.noise_at_floor_
+    assert model.noise_std_ == pytest.approx(1e-3 * np.std(y), rel=1e-3)
+    mean, std = model.predict(rng.normal(size=(50, 4)), return_std=True)
+    assert np.all(np.isfinite(mean))
+    assert np.all(np.isfinite(std))
+    assert np.all(np.abs(mean) < 1e3)  # a few runs cannot place a law, but it does not explode
+
+
+def test_real_noise_never_reaches_the_floor() -> None:
+    x, f = _law(300, 9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model = CensoredBayesianRegression().fit(x, *_capped(f))
+    assert not model.noise_at_floor_
 
 
 def test_a_bound_is_met_by_any_prediction_above_it_and_a_held_rock_is_never_pushable() -> None:

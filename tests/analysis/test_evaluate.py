@@ -1,15 +1,28 @@
 """Fit and evaluate: both splits and grouped CV are reported, the headline split's numbers sit at the
-top of the JSON record with the coefficients, and the final model is fitted on every row."""
+top of the JSON record with the coefficients, and the final model is fitted on every row. With too few
+runs for the features the evaluation says so, and no metric is printed that is not a number a person
+can read."""
 
 from __future__ import annotations
 
 import json
+import math
+import warnings
 
 import numpy as np
 import pytest
 from pushdata import LAW, linear_campaign
 
-from workbench.analysis import DEFAULT_FEATURES, FEATURE_COLUMNS, FitConfig, Matrices, fit_and_evaluate
+from workbench.analysis import (
+    DEFAULT_FEATURES,
+    FEATURE_COLUMNS,
+    FitConfig,
+    FitWarning,
+    Matrices,
+    WarningLog,
+    collect_warnings,
+    fit_and_evaluate,
+)
 from workbench.core.errors import AnalysisError
 
 KEYS = {"split", "n_train", "n_test", "r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy",
@@ -62,3 +75,84 @@ def test_one_run_is_not_enough_for_the_run_split() -> None:
         fit_and_evaluate(data, FitConfig())
     _model, ev = fit_and_evaluate(data, FitConfig(split="random", cv_folds=0))
     assert set(ev.splits) == {"random"}
+
+
+def _tiny(n_runs: int = 6, frames: int = 20, seed: int = 3) -> Matrices:
+    """A few runs, half of them held at a limit (their targets lower bounds), like a 6-run campaign."""
+    data = _data(n_runs, frames, seed)
+    f_run = data.y[::frames]
+    limit = float(np.median(f_run))
+    held = np.repeat(f_run > limit, frames)
+    return Matrices(data.x, np.where(held, limit, data.y), data.groups, data.kept, held)
+
+
+def _finite_or_none_with_reason(doc: dict) -> None:
+    """Every metric of the JSON record is a finite number, or None with its reason under 'unavailable'."""
+    cv = doc["cv"]
+    places = [(doc, doc["unavailable"]), (cv["mean"], cv["unavailable"]),
+              (cv["pooled"], cv["pooled_unavailable"]),
+              *((s, s["unavailable"]) for s in doc["splits"].values()),
+              *((f, f["unavailable"]) for f in cv["folds"])]
+    for metrics, reasons in places:
+        for key in ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "f1"):
+            value = metrics[key]
+            if value is None:
+                assert reasons[key], key
+            else:
+                assert math.isfinite(value), key
+                assert abs(value) < 1e3, key
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_six_runs_give_a_warning_and_only_metrics_a_person_can_read() -> None:
+    _model, ev = fit_and_evaluate(_tiny(), FitConfig())
+    doc = json.loads(json.dumps(ev.as_dict(), allow_nan=False))
+    assert doc["warnings"] == list(ev.warnings)
+    assert doc["warnings"][0].startswith("too few runs for the features: 6 runs (3 with an exact f_max, 3 "
+                                         "held")
+    assert any(w.startswith("few runs held out: the run split tests 2 run(s)") for w in ev.warnings)
+    assert doc["adequacy"] == {"n_runs": 6, "n_exact_runs": 3, "n_rows": 120, "n_features": 6,
+                               "runs_per_feature": 1.0, "min_runs_per_feature": 5, "enough": False}
+    _finite_or_none_with_reason(doc)
+    # a fold of one run has no R2 (its frames share one f_max): the folds' mean says why, the pooled
+    # out-of-fold predictions of all six runs give one
+    assert doc["cv"]["n_defined"]["r2"] < doc["cv"]["k"]
+    assert doc["cv"]["pooled"]["r2"] is not None
+    assert all("\n" not in w for w in ev.warnings)
+
+
+def test_enough_runs_for_the_features_give_no_warnings() -> None:
+    _model, ev = fit_and_evaluate(_data(), FitConfig(cv_folds=4))
+    assert ev.warnings == ()
+    assert ev.adequacy is not None
+    assert ev.adequacy.enough
+    assert ev.headline.unavailable == {}
+    assert ev.cv is not None
+    assert ev.cv.n_defined["r2"] == 4
+    assert ev.cv.pooled["r2"] == pytest.approx(ev.cv.mean["r2"], abs=0.05)
+
+
+def test_a_warning_raised_while_fitting_is_one_line_naming_the_fits() -> None:
+    data = _data(40, 3)
+    exact = Matrices(data.x, 4.0 + 900.0 * data.x[:, 3], data.groups, data.kept)  # volume alone, no noise
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing escapes as a raw warning
+        _model, ev = fit_and_evaluate(exact, FitConfig(cv_folds=2))  # noiseless: the noise floor
+    floor = [w for w in ev.warnings if "noise floor" in w]
+    assert len(floor) == 1
+    assert floor[0].endswith("(run split, random split, CV fold 1 of 2, CV fold 2 of 2, final fit)")
+
+
+def test_collected_warnings_become_lines_and_deprecations_pass_through() -> None:
+    log = WarningLog()
+    with warnings.catch_warnings(record=True) as passed:
+        warnings.simplefilter("always")
+        with collect_warnings(log, "final fit"):
+            warnings.warn("old", DeprecationWarning, stacklevel=1)
+            np.exp(np.array([1000.0]))
+            warnings.warn(FitWarning("shaky"), stacklevel=1)
+    assert [(w.category, str(w.message)) for w in passed] == [(DeprecationWarning, "old")]
+    lines = log.lines()
+    assert lines[0].startswith("numerical problem while fitting: overflow encountered in exp (at ")
+    assert lines[0].endswith("(final fit)")
+    assert lines[1] == "shaky (final fit)"

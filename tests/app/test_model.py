@@ -5,6 +5,7 @@ recording)."""
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -89,7 +90,12 @@ def test_the_dataset_fit_and_predict_use_cases_work_on_a_store(campaign_store, t
     setup = ModelSetup(DatasetConfig(), FitConfig(cv_folds=3))
     res = fit_model(root, setup, tmp_path / "model.pkl")
     assert res.evaluation.headline.shared_runs == 0
-    assert res.evaluation.headline.metrics["r2"] > 0.5
+    # the synthetic pushes ramp past the arm's 20 N limit and hold, so the detector reads every run as
+    # held: every target is a lower bound, R2 has no exact target to measure (and says so), the errors
+    # are the shortfalls below the bounds
+    assert res.evaluation.headline.metrics["mae"] < 2.0
+    assert math.isnan(res.evaluation.headline.metrics["r2"])
+    assert "lower bounds" in res.evaluation.headline.unavailable["r2"]
     model = load_model(tmp_path / "model.pkl")
     assert model.model_id == res.model.model_id
     assert model.run_ids == tuple(ids)
@@ -114,7 +120,7 @@ def test_predict_needs_something_to_score_and_refuses_other_feature_configs(camp
     fit_model(root, ModelSetup(model=FitConfig(cv_folds=0)), tmp_path / "m.pkl")
     with pytest.raises(UsageError):
         predict(root, tmp_path / "m.pkl")
-    with pytest.raises(AnalysisError, match="no run 'nope'"):
+    with pytest.raises(UsageError, match="no run 'nope'"):
         predict(root, tmp_path / "m.pkl", run_ids=["nope"])
     other = tmp_path / "other"
     store, other_ids = store_campaign(other, linear_campaign(2, 2, seed=4))
@@ -212,7 +218,8 @@ def test_the_commands_print_json_as_documented(campaign_store, tmp_path: Path) -
     out = runner.invoke(app, ["fit", "--store", str(root), "--out", str(model), "--split", "random",
                               "--test-size", "0.25", "--seed", "3", "--json"])
     assert out.exit_code == 0, out.output
-    doc = json.loads(out.output)
+    doc = json.loads(out.stdout)  # the warnings (every run held: R2 not available) are on stderr
+    assert out.stderr.splitlines() == [f"warning: {w}" for w in doc["warnings"]]
     assert {"split", "n_train", "n_test", "r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy",
             "precision", "recall", "f1", "coefficients"} <= set(doc)
     assert doc["split"] == "random"
@@ -221,7 +228,8 @@ def test_the_commands_print_json_as_documented(campaign_store, tmp_path: Path) -
     out = runner.invoke(app, ["predict", "--store", str(root), "--model", str(model), "--runs",
                               f"{ids[0]},{ids[1]}", "--json"])
     assert out.exit_code == 0, out.output
-    pred = json.loads(out.output)
+    pred = json.loads(out.stdout)
+    assert "too few runs for the features" in out.stderr  # 24 runs for 6 features: said again at predict
     assert pred["model_id"] == doc["model_id"]
     assert len(pred["predictions"]) == 6
     assert {"f_pred_n", "f_std_n", "p_pushable", "decision", "vpp_class"} <= set(pred["predictions"][0])

@@ -2,7 +2,8 @@
 
 :func:`build_dataset` makes the training table (one row per frame: the target obstacle's features,
 the run's labels and f_max); :func:`fit_and_evaluate` fits an estimator of :data:`ESTIMATORS` and
-measures it on both splits and grouped cross-validation; :func:`save_model` / :func:`load_model`
+measures it on both splits and grouped cross-validation, with warnings where the data cannot carry
+the numbers (:mod:`~workbench.analysis.diagnostics`); :func:`save_model` / :func:`load_model`
 keep it with its provenance; :func:`predict_frames` scores new frames.
 """
 
@@ -17,6 +18,17 @@ from workbench.analysis.dataset import (
     frames_for_prediction,
     read_labels_view,
     resolve_features_hash,
+)
+from workbench.analysis.diagnostics import (
+    MIN_RUNS_PER_FEATURE,
+    MIN_TEST_RUNS,
+    Adequacy,
+    FitWarning,
+    WarningLog,
+    adequacy,
+    collect_warnings,
+    collinearity_warning,
+    holdout_warning,
 )
 from workbench.analysis.estimators import (
     ESTIMATORS,
@@ -48,7 +60,15 @@ from workbench.analysis.labels import (
     truth_sidecar,
 )
 from workbench.analysis.matrix import Matrices, feature_matrix, matrices, run_groups
-from workbench.analysis.metrics import Z68, Z95, decision_metrics, p_pushable, regression_metrics
+from workbench.analysis.metrics import (
+    R2_FLOOR,
+    Z68,
+    Z95,
+    decision_metrics,
+    metric_reasons,
+    p_pushable,
+    regression_metrics,
+)
 from workbench.analysis.model import (
     FEATURE_VERSION,
     MODEL_FORMAT,
@@ -69,12 +89,16 @@ __all__ = [
     "ESTIMATORS",
     "FEATURE_COLUMNS",
     "FEATURE_VERSION",
+    "MIN_RUNS_PER_FEATURE",
+    "MIN_TEST_RUNS",
     "MODEL_FORMAT",
     "MODEL_FORMAT_VERSION",
     "PREDICTION_COLUMNS",
+    "R2_FLOOR",
     "VIF_COLLINEAR",
     "Z68",
     "Z95",
+    "Adequacy",
     "Coefficient",
     "CvResult",
     "Dataset",
@@ -83,15 +107,20 @@ __all__ = [
     "EstimatorSpec",
     "Evaluation",
     "FitConfig",
+    "FitWarning",
     "Matrices",
     "PushabilityModel",
     "RunLabel",
     "SplitKind",
     "SplitPrediction",
     "SplitResult",
+    "WarningLog",
+    "adequacy",
     "build_dataset",
     "check_features",
     "coefficients",
+    "collect_warnings",
+    "collinearity_warning",
     "decision_metrics",
     "evaluate_split",
     "export_dataset",
@@ -100,12 +129,14 @@ __all__ = [
     "fit_estimator",
     "frames_for_prediction",
     "grouped_folds",
+    "holdout_warning",
     "labels_from_name",
     "labels_from_truth",
     "labels_table",
     "load_model",
     "make_estimator",
     "matrices",
+    "metric_reasons",
     "p_pushable",
     "predict_frames",
     "predict_normal",

@@ -33,6 +33,7 @@ from workbench.analysis import (
     PushabilityModel,
     build_dataset,
     check_features,
+    collinearity_warning,
     export_dataset,
     fit_and_evaluate,
     frames_for_prediction,
@@ -151,6 +152,11 @@ class FitResult:
         """Runs left out because a stage failed on them, with the reason."""
         return skipped_dataset_runs(self.dataset, "fit")
 
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Why the fit's numbers may mean little, one line each (the evaluation's ``warnings``)."""
+        return self.evaluation.warnings
+
     def as_dict(self) -> dict[str, Any]:
         """The evaluation as plain data, with the model file, the model's id and the runs left out."""
         return {**self.evaluation.as_dict(), "model": str(self.path), "model_id": self.model.model_id,
@@ -164,12 +170,8 @@ def collinearity_note(coefs: Mapping[str, Any]) -> str:
     ``as_dict()`` form."""
     vifs = {name: (c.get("vif") if isinstance(c, Mapping) else getattr(c, "vif", None))
             for name, c in coefs.items()}
-    high = [(n, float(v)) for n, v in vifs.items() if isinstance(v, float) and v > VIF_COLLINEAR]
-    if not high:
-        return ""
-    listed = ", ".join(f"{n} {v:.0f}" if v < 1e12 else f"{n} inf" for n, v in high)  # 1e15 stands for inf
-    return (f"  note: collinear features (VIF > {VIF_COLLINEAR:.0f}): {listed}; the fit and its predictions "
-            "stand, but how the effect is shared among them (each one's sign) is not determined")
+    text = collinearity_warning(vifs, VIF_COLLINEAR)
+    return f"  note: {text}" if text else ""
 
 
 def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEFAULT_MODEL) -> FitResult:
@@ -242,13 +244,10 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
         skipped.update({str(r.path): f"not ingested: {r.message}" for r in failed})
         ids += [r.run_id for r in results if r.run_id is not None and r.run_id not in ids]
     store = Store.open(store_root, readonly=not store_predictions)
-    for run_id in ids:
-        if not store.has_run(run_id):
-            raise AnalysisError(f"no run {run_id!r} in the store at {store.root}; list runs with "
-                                "'workbench runs'")
+    ids = store.resolve_runs(ids)  # ids, id prefixes, bag names, paths
     frames = frames_for_prediction(store, ids, model.features_hash)
     scored = set(frames.column("run_id").to_pylist()) if frames.num_rows else set()
-    notes = _unscored(store, model, [r for r in ids if r not in scored])
+    notes = _model_notes(model) + _unscored(store, model, [r for r in ids if r not in scored])
     tables: list[pa.Table] = []
     for run_id in ids:
         try:
@@ -276,6 +275,16 @@ def _predict_run(store: Store, model: PushabilityModel, model_path: Path, frames
                                   versions=package_versions())
             writer.commit()
     return rows
+
+
+def _model_notes(model: PushabilityModel) -> list[str]:
+    """A note when the model file says its fit had too few runs for its features."""
+    fit = model.metrics.get("adequacy")
+    if not isinstance(fit, Mapping) or fit.get("enough", True):
+        return []
+    return [f"model {model.model_id} was fitted on {fit.get('n_runs')} runs ({fit.get('n_exact_runs')} "
+            f"with an exact f_max) for {fit.get('n_features')} feature(s): too few runs for the features, so "
+            "its predictions are rough; refit with more runs or fewer features"]
 
 
 def _unscored(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> list[str]:

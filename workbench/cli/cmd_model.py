@@ -3,7 +3,9 @@
 Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the use
 cases (and with them scikit-learn and the analysis layer) are imported inside the commands. A run
 the stage failed on is a ``SKIPPED <run> <reason>`` line on standard error (and in ``--json``'s
-``skipped`` list), and the command exits 3.
+``skipped`` list), and the command exits 3. What a fit's numbers cannot carry (too few runs for the
+features, metrics not available) is a ``warning: ...`` line each on standard error (and ``--json``'s
+``warnings``); the fit still succeeds.
 """
 
 from __future__ import annotations
@@ -128,6 +130,8 @@ def fit(
         echo_json(res.as_dict())
     else:
         typer.echo(fit_text(res))
+    for line in res.warnings:
+        echo_err(f"warning: {line}")
     echo_skipped(res.skipped)
     return skipped_status(res.skipped)
 

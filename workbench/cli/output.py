@@ -8,6 +8,7 @@ live in :mod:`workbench.app`). Heavy modules are imported inside the functions.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -92,29 +93,44 @@ def bag_text(bi: BagInfo) -> str:
     return "\n".join(lines) + "\n"
 
 
-def fit_text(res: FitResult) -> str:
-    """The evaluation of ``workbench fit``: both splits, the CV, the coefficients, the model file."""
-    from workbench.app.model import collinearity_note
+def _num(value: float, fmt: str, unit: str = "") -> str:
+    """``value`` in ``fmt`` followed by ``unit``, or ``n/a`` when it is not a finite number (why: in
+    the fit's warnings)."""
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        return "n/a"
+    return f"{value:{fmt}}" + (f" {unit}" if unit else "")
 
+
+def _metrics_text(m: Mapping[str, float]) -> str:
+    return (f"R2 {_num(m['r2'], '.3f')}  MAE {_num(m['mae'], '.2f', 'N')}  "
+            f"RMSE {_num(m['rmse'], '.2f', 'N')}  "
+            f"coverage 68/95 {_num(m['coverage_68'], '.2f')}/{_num(m['coverage_95'], '.2f')}  "
+            f"accuracy {_num(m['accuracy'], '.2f')}  F1 {_num(m['f1'], '.2f')}")
+
+
+def fit_text(res: FitResult) -> str:
+    """The evaluation of ``workbench fit``: both splits, the CV, the coefficients, the model file.
+    Metrics that are not available print as ``n/a``; the reasons, with every other warning, are the
+    result's ``warnings`` (the command prints them on standard error)."""
     ev = res.evaluation
     lines = [f"{ev.estimator} on {ev.n_rows} frames of {ev.n_runs} runs ({ev.n_dropped_rows} rows with NaN "
              "features left out)"]
     for kind, s in ev.splits.items():
-        m = s.metrics
         lines.append(f"  {kind:6} split: train {s.n_train} / test {s.n_test} rows, shared runs "
-                     f"{s.shared_runs}; R2 {m['r2']:.3f}  MAE {m['mae']:.2f} N  RMSE {m['rmse']:.2f} N  "
-                     f"coverage 68/95 {m['coverage_68']:.2f}/{m['coverage_95']:.2f}  "
-                     f"accuracy {m['accuracy']:.2f}  F1 {m['f1']:.2f}")
+                     f"{s.shared_runs}; {_metrics_text(s.metrics)}")
     if ev.cv is not None:
         cv = ev.cv
-        lines.append(f"  grouped {len(cv.folds)}-fold CV: R2 {cv.mean['r2']:.3f} +- {cv.std['r2']:.3f}, "
-                     f"MAE {cv.mean['mae']:.2f} N")
+        r2 = _num(cv.mean["r2"], ".3f")
+        n_r2 = cv.n_defined.get("r2", len(cv.folds))
+        spread = (f" +- {_num(cv.std['r2'], '.3f')}" if n_r2 == len(cv.folds)
+                  else f" (in {n_r2} of {len(cv.folds)} folds)" if n_r2 else "")
+        mae = _num(cv.mean["mae"], ".2f", "N")
+        lines.append(f"  grouped {len(cv.folds)}-fold CV: R2 {r2}{spread}, MAE {mae}")
+        if cv.pooled:
+            lines.append(f"    pooled out-of-fold: {_metrics_text(cv.pooled)}")
     for name, c in ev.coefficients.items():
         lines.append(f"  {name:12} {c.coef:+9.3f} +- {c.std:.3f} N/sd   ({c.coef_original:+.4g} +- "
                      f"{c.std_original:.3g} N per unit)   VIF {c.vif:.3g}")
-    note = collinearity_note(ev.coefficients)
-    if note:
-        lines.append(note)
     lines.append(f"model {res.model.model_id} written to {res.path}")
     return "\n".join(lines)
 
