@@ -7,8 +7,10 @@ For each side it ingests the bags (features and push events, ``--jobs 2``) into 
 times ``workbench replay`` (cloud twins of every run, ``--jobs 2``) and ``workbench features
 --force`` (``--jobs`` n/a: one process) on that store, alternating the two sides ``--repeats`` times
 (each command is a fresh subprocess, the baseline run from a ``git worktree`` of ``--baseline``
-through PYTHONPATH). Prints the median wall times and after/before ratios, and the replay outcome
-counts of both sides (the twins must agree: same ok / no_target counts).
+through PYTHONPATH). Also times, in one process per side, what replay spends gathering
+its cases (``load_case`` of every run: the cloud twin's points). Prints the median wall times and
+after/before ratios, and the replay outcome counts of both sides (the twins must agree: same ok /
+no_target counts).
 
 Usage: ``python bench/bench_frame_source.py [--bags DIR] [--runs 90] [--baseline REV] [--repeats 3]``.
 Without ``--bags`` a campaign of ``--runs`` bags (seed 0, as the demo's) is simulated first.
@@ -47,6 +49,22 @@ def _workbench(*args: str) -> list[str]:
     return [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())", *args]
 
 
+_LOAD_CASES = """
+import sys, time
+from workbench.app.perception import PerceptionConfig
+from workbench.app.replay import load_case
+from workbench.store import Store
+store = Store.open(sys.argv[1], readonly=True)
+ids = store.run_ids()
+load_case(store, ids[0], False, PerceptionConfig())  # imports, caches
+t0 = time.perf_counter()
+n = sum(load_case(store, r, False, PerceptionConfig()).cloud is not None for r in ids)
+print(f"{time.perf_counter() - t0:.3f} {n}")
+"""
+"""Times what replay spends gathering its cases (the cloud twins' points: a bag read and the features
+recomputed before, the stored target points after), in one process, all runs."""
+
+
 def _outcomes(stdout: str) -> dict[str, int]:
     counts: dict[str, int] = {}
     try:
@@ -66,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=90)
     parser.add_argument("--baseline", default="242151f", help="git revision before the frame source")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only-cases", action="store_true", help="time only the gathering of the cases")
     args = parser.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="bench-frames-"))
     try:
@@ -90,14 +109,18 @@ def main(argv: list[str] | None = None) -> int:
         ids = Store.open(stores["after"], readonly=True).run_ids()
         for _ in range(args.repeats):
             for name, path in sides.items():
-                for label, cmd in (
+                commands = [
                     ("replay --jobs 2", _workbench("replay", *ids, "--store", str(stores[name]),
                                                    "--jobs", "2", "--json")),
                     ("features --force", _workbench("features", "--store", str(stores[name]), "--force")),
-                ):
+                    ("replay: gather the cases", [sys.executable, "-c", _LOAD_CASES, str(stores[name])]),
+                ]
+                for label, cmd in commands[2:] if args.only_cases else commands:
                     wall, out = _run(cmd, path, REPO)
+                    if label == "replay: gather the cases":
+                        wall = float(out.split()[0])
                     times[name].setdefault(label, []).append(wall)
-                    if label.startswith("replay"):
+                    if label == "replay --jobs 2":
                         outcomes[name] = _outcomes(out)
         print(f"bags: {bags}  baseline: {args.baseline}  repeats: {args.repeats}  "
               f"load average: {os.getloadavg()[0]:.2f}")
