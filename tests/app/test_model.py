@@ -207,7 +207,7 @@ def test_the_commands_print_json_as_documented(campaign_store, tmp_path: Path) -
     app = _cli()
     out = runner.invoke(app, ["push-events", "--store", str(root), "--json"])
     assert out.exit_code == 0, out.output
-    assert {r["run_id"] for r in json.loads(out.output)} == set(ids)
+    assert {r["run_id"] for r in json.loads(out.stdout)} == set(ids)
     csv = tmp_path / "ds.csv"
     out = runner.invoke(app, ["dataset", "--store", str(root), "--json", "--out", str(csv),
                               "--format", "csv"])

@@ -85,7 +85,7 @@ def default_profile() -> str:
 def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
     """Where each default the help shows really comes from."""
     from workbench.analysis import FitConfig
-    from workbench.app.config import DEFAULT_MODEL, DEFAULT_STORE
+    from workbench.app.config import DEFAULT_STORE
     from workbench.app.ingest import ingest
     from workbench.app.label import export_labels, serve_labels
     from workbench.app.model import fit_model, predict, prepare_dataset
@@ -101,13 +101,19 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("demo", "--runs"): [90],
         ("demo", "--out"): ["reports/demo"],
         ("query", "--format"): ["table"],
-        ("export", "--format"): ["parquet"],
     }
     described = {  # defaults told in words; the test below checks what the words claim
         ("ingest", "--topics"): ["every PointCloud2 and WrenchStamped"],
         ("features", "--runs"): ["every run"],
         ("label history", "run"): ["all runs"],
         ("label export", "--out"): ["standard output"],
+        # the format of a file written follows its suffix (core.format_for) unless --format says
+        ("export", "--format"): ["from the suffix"],
+        ("dataset", "--format"): ["from the suffix"],
+        ("label export", "--format"): ["from the suffix of --out"],
+        # no --model: the store's latest registered model (app.model.resolve_model)
+        ("predict", "--model"): ["the store's latest model"],
+        ("report", "--model"): ["the store's latest model"],
         ("report", "--out"): ["reports/<store name>/"],
         ("replay", "--param"): ["physics.mu_static"],  # app.replay.run_replay's literal
     }
@@ -121,21 +127,23 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("simulate", "--jobs"): [default_of(simulate_campaign, "jobs")],
         ("demo", "--jobs"): [default_of(run_demo, "jobs")],
         ("demo", "--seed"): [default_of(run_demo, "seed")],
-        ("dataset", "--format"): [default_of(prepare_dataset, "fmt")],
         ("fit", "--split"): [fit.split],
         ("fit", "--test-size"): [fit.test_size],
         ("fit", "--estimator"): [fit.estimator],
-        ("fit", "--out"): [default_of(fit_model, "out")],
-        ("predict", "--model"): [default_of(predict, "model_path")],
         ("report", "--format"): [default_of(make_report, "fmt")],
         ("report", "--max-traces"): [ReportConfig().max_traces],
-        ("label export", "--format"): [default_of(export_labels, "fmt")],
         ("label serve", "--port"): [default_of(serve_labels, "port")],
         ("label serve", "--host"): ["this machine only", default_of(serve_labels, "host")],
         ("replay", "--jobs"): [ReplaySetup().jobs],
         ("replay", "--out"): [ReplaySetup().out],
     }
-    assert default_of(fit_model, "out") == default_of(predict, "model_path") == DEFAULT_MODEL
+    # fit writes no file unless --out (the model is registered in the store); predict, report and the
+    # dataset and export formats have no default value, their help says what is used instead
+    assert default_of(fit_model, "out") is None
+    assert default_of(predict, "model_path") is None
+    assert default_of(make_report, "model_path") is None
+    assert default_of(prepare_dataset, "fmt") is None
+    assert default_of(export_labels, "fmt") == "csv"  # what label export writes on standard output
     texts = help_texts()
     for path in paths:  # options every command of a kind shares
         if (path, "--store") in texts:
@@ -168,6 +176,10 @@ def test_the_defaults_told_in_words_say_what_the_code_does() -> None:
     assert is_loopback(str(default_of(serve_labels, "host")))
     assert default_report_dir(Path("somewhere/campaign")) == Path("reports/campaign")
     assert "physics.mu_static" in CALIBRATABLE
+    from workbench.core import format_for
+
+    assert [format_for(Path(f"x{s}")) for s in (".parquet", ".pq", ".csv", ".json")] == [
+        "parquet", "parquet", "csv", "json"]
 
 
 def _choices(key: tuple[str, str]) -> list[str]:

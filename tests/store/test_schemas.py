@@ -36,8 +36,11 @@ CONTRACT = {
     "replays": "run_id params_hash twin_source status message rmse_n rmse_50ms_n nrmse nrmse_50ms "
                "peak_error_n plateau_error_n lag_s moved_log moved_sim",
     "replay_traces": "run_id params_hash stamp_ns f_log_n f_sim_n fn_log_n fn_sim_n",
+    "models": "model_id created_ns fitted_ns estimator target features n_runs n_rows data_hash config_hash "
+              "features_hash push_hash",
 }
 FEATURE_TABLES = {"obstacles", "target_points", "push_events", "predictions", "replays", "replay_traces"}
+STORE_TABLES = {"models"}  # one row file per entry under <root>/<table>/, not per run
 
 
 def test_the_committed_schema_files_are_generated_from_the_code(tmp_path):
@@ -68,8 +71,12 @@ def test_every_table_is_versioned_and_every_column_described():
     assert set(TABLES) == set(CONTRACT)
     for table in TABLES.values():
         assert table.version >= 1
-        assert table.column_names[0] == "run_id"
-        assert table.scope == ("features" if table.name in FEATURE_TABLES else "run")
+        if table.name in STORE_TABLES:
+            assert table.scope == "store"
+            assert table.column_names[0].endswith("_id")
+        else:
+            assert table.column_names[0] == "run_id"
+            assert table.scope == ("features" if table.name in FEATURE_TABLES else "run")
         for col in table.columns:
             assert col.description, f"{table.name}.{col.name} has no description"
 

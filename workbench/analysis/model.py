@@ -1,10 +1,16 @@
 """Model files: a fitted Pipeline with everything needed to reproduce and check it.
 
 A model file is a pickle holding one dict: ``format``, ``format_version``, the
-``meta`` record (feature list, the scaler's mean and scale, target, delta, estimator, configs and
-their hash, the feature version, the store snapshot's run ids, package versions, metrics) and the
+``meta`` record (the model's id, feature list, the scaler's mean and scale, target, delta, estimator,
+configs and their hash, the hash of the training table, the feature config the inputs were computed
+with, the feature version, the store snapshot's run ids, package versions, metrics) and the
 ``pipeline``. The same ``meta`` is written beside it as ``<file>.json`` for people and reports.
 Pickles run code when loaded: load only model files you made or trust.
+
+The model id is deterministic (:func:`model_id_for`): a hash of the training table
+(:func:`table_hash`), the configs' hash and the estimator, so fitting the same data with the same
+configs gives the same id (the fit time is ``created_ns``, not part of it). A file written before ids
+were recorded gets its content hash as id.
 
 The feature version ties a model to how its inputs were computed: the ``obstacles`` table version,
 the dataset version and the feature config hash. :func:`load_model` refuses a file of another
@@ -25,15 +31,17 @@ from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from workbench.analysis.dataset import DATASET_VERSION
-from workbench.analysis.estimators import predict_normal
+from workbench.analysis.estimators import ESTIMATORS, predict_normal
 from workbench.analysis.matrix import FloatArray
 from workbench.core.errors import AnalysisError
 from workbench.store import TABLES, write_bytes_atomic
 
 __all__ = ["FEATURE_VERSION", "MODEL_FORMAT", "MODEL_FORMAT_VERSION", "PushabilityModel", "check_features",
-           "load_model", "save_model"]
+           "load_model", "model_id_for", "save_model", "table_hash"]
 
 MODEL_FORMAT: Final = "workbench-pushability-model"
 MODEL_FORMAT_VERSION: Final = 1
@@ -51,7 +59,11 @@ class PushabilityModel:
     (``config_hash`` their hash); ``run_ids``: the runs trained on; ``metrics``: the evaluation
     (:meth:`Evaluation.as_dict`); ``skipped_runs``: run id -> why, for runs of the store left out
     because a stage failed on them (``metrics["dropped_runs"]`` lists every run left out, by
-    reason); ``model_id``: the content hash of the file (set by save and load).
+    reason); ``data_hash``: :func:`table_hash` of the training table; ``feature_config``: the
+    feature config (``[features]`` and ``[frames]``, plain data) whose hash is ``features_hash``, so
+    that features of new bags can be computed the same way (None when the store did not record it);
+    ``model_id``: :func:`model_id_for` of the data and configs (set by the fit; :func:`save_model`
+    uses the file's content hash when it is empty).
     """
 
     pipeline: Any
@@ -70,6 +82,8 @@ class PushabilityModel:
     skipped_runs: Mapping[str, str] = field(default_factory=dict)
     feature_version: str = FEATURE_VERSION
     created_ns: int = field(default_factory=time.time_ns)
+    data_hash: str = ""
+    feature_config: Mapping[str, Any] | None = None
     model_id: str = ""
 
     def predict(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -92,23 +106,57 @@ class PushabilityModel:
             "push_hash": self.push_hash, "feature_version": self.feature_version, "config": dict(self.config),
             "config_hash": self.config_hash, "run_ids": list(self.run_ids), "versions": dict(self.versions),
             "metrics": dict(self.metrics), "skipped_runs": dict(self.skipped_runs),
-            "created_ns": self.created_ns, "scaler": scaler_doc,
+            "created_ns": self.created_ns, "scaler": scaler_doc, "model_id": self.model_id,
+            "data_hash": self.data_hash,
+            "feature_config": None if self.feature_config is None else dict(self.feature_config),
         }
+
+
+def table_hash(table: pa.Table) -> str:
+    """A hash of ``table``'s column names, types and values in row order (32 hex digits): equal for
+    equal tables however they are chunked (NaN payloads and nulls are normalised)."""
+    h = hashlib.sha256(f"rows={table.num_rows}\n".encode())
+    for name, column in zip(table.column_names, table.columns, strict=True):
+        kind = column.type
+        h.update(f"\0{name}\0{kind}\0".encode())
+        arr = column.combine_chunks()
+        if pa.types.is_integer(kind) or pa.types.is_floating(kind) or pa.types.is_boolean(kind):
+            h.update(np.asarray(arr.is_null().to_numpy(zero_copy_only=False), dtype=bool).tobytes())
+            filled = pc.fill_null(arr, pa.scalar(False if pa.types.is_boolean(kind) else 0, kind))
+            values = np.asarray(filled.to_numpy(zero_copy_only=False))
+            if values.dtype.kind == "f":
+                values = np.where(np.isnan(values), np.nan, values)
+            h.update(values.tobytes())
+        else:
+            h.update(json.dumps(arr.to_pylist(), default=str, sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+def model_id_for(data_hash: str, config_hash: str, estimator: str) -> str:
+    """The id of a model fitted by ``estimator`` on the table of ``data_hash`` with the configs of
+    ``config_hash`` (16 hex digits): the same inputs give the same id, whenever they are fitted.
+    The estimator's ``revision`` is part of it, so a release whose estimator computes something else
+    from the same rows (run-level intervals, say) gives its models new ids."""
+    spec = ESTIMATORS.get(estimator)
+    doc = {"format_version": MODEL_FORMAT_VERSION, "feature_version": FEATURE_VERSION, "data": data_hash,
+           "config": config_hash, "estimator": estimator, "revision": spec.revision if spec else 1}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def save_model(model: PushabilityModel, path: Path) -> PushabilityModel:
     """Write ``model`` to ``path`` (and its metadata to ``<path>.json``) atomically; return it with
-    ``model_id`` set."""
+    ``model_id`` set (the model's own, else the file's content hash)."""
     path = Path(path)
     if not path.parent.is_dir():
         raise AnalysisError(f"cannot save the model to {path}: directory {path.parent} does not exist")
     meta = model.meta()
     data = pickle.dumps({"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, "meta": meta,
                          "pipeline": model.pipeline}, protocol=5)
-    model_id = hashlib.sha256(data).hexdigest()[:16]
+    model_id = model.model_id or hashlib.sha256(data).hexdigest()[:16]
     _write_atomic(path, data)
-    doc = _json_safe({"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, "model_id": model_id,
-                      **meta})
+    doc = _json_safe({"format": MODEL_FORMAT, "format_version": MODEL_FORMAT_VERSION, **meta,
+                      "model_id": model_id})
     text = json.dumps(doc, indent=2, sort_keys=True, allow_nan=False, default=str) + "\n"
     _write_atomic(path.with_name(path.name + ".json"), text.encode())
     return _replace_id(model, model_id)
@@ -174,11 +222,17 @@ def load_model(path: Path) -> PushabilityModel:
             run_ids=tuple(meta["run_ids"]), versions=dict(meta["versions"]), metrics=dict(meta["metrics"]),
             skipped_runs={str(k): str(v) for k, v in dict(meta.get("skipped_runs") or {}).items()},
             feature_version=str(found), created_ns=int(meta["created_ns"]),
-            model_id=hashlib.sha256(data).hexdigest()[:16],
+            data_hash=str(meta.get("data_hash") or ""), feature_config=_feature_config(meta),
+            model_id=str(meta.get("model_id") or hashlib.sha256(data).hexdigest()[:16]),
         )
     except (KeyError, TypeError, ValueError) as err:
         raise AnalysisError(f"{path}: the model's metadata is incomplete ({err}); refit it with "
                             "'workbench fit'") from err
+
+
+def _feature_config(meta: Mapping[str, Any]) -> dict[str, Any] | None:
+    found = meta.get("feature_config")
+    return dict(found) if isinstance(found, Mapping) else None
 
 
 def check_features(model: PushabilityModel, features_hash: str, run_ids: Sequence[str] = ()) -> None:

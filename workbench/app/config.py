@@ -18,12 +18,11 @@ from typing import Any, Literal
 
 from workbench.core import Interval, OneOf, check_param, load_config, validate_dataclass
 
-__all__ = ["DEFAULT_MODEL", "DEFAULT_STORE", "IngestConfig", "load_ingest_config"]
+__all__ = ["DEFAULT_STORE", "IngestConfig", "load_ingest_config"]
 
 DEFAULT_STORE = Path("workbench-store")
 """Store folder used when neither ``--store`` nor ``WORKBENCH_STORE`` is given."""
 
-DEFAULT_MODEL = Path("pushability-model.pkl")
 """Model file used when ``--out`` / ``--model`` are not given (here, not in :mod:`workbench.app.model`,
 so that the command line shows it without importing the analysis layer)."""
 

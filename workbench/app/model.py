@@ -3,10 +3,17 @@
 * :func:`make_dataset`: compute the push events the dataset needs (runs not done yet with its push
   config), then build the training table from the store; :func:`prepare_dataset` also writes it to
   a file and summarises it per run.
-* :func:`fit_model`: build the dataset, fit and evaluate (both splits, grouped CV), save the model
-  with its provenance (configs, store snapshot, package versions, metrics, runs left out).
-* :func:`predict`: ingest new bags if given, then score every frame's target obstacle of the runs
-  and store the predictions under the model's id.
+* :func:`fit_model`: build the dataset, fit and evaluate (both splits, grouped CV), register the
+  model in the store (``models/<id>.pkl`` and its row of the ``models`` table) with its provenance
+  (configs, data hash, feature config, store snapshot, package versions, metrics, runs left out),
+  and write it to a file too when asked. The id is a hash of the training table, the configs and
+  the estimator: fitting the same data and configs again gives the same id and keeps one registry
+  row (its ``created_ns`` stays, ``fitted_ns`` becomes the new fit's, so it is the latest again).
+* :func:`resolve_model`: the model a command means: a file, a registered id or id prefix, or (none
+  named) the store's latest model.
+* :func:`predict`: ingest new bags if given, with the features and push events the model needs (its
+  feature config), compute the features of named runs that lack them, then score every frame's
+  target obstacle of the runs and store the predictions under the model's id.
 
 One run's failure costs that run only: a run whose push detection or scoring raises is left out,
 named with the reason in the result's ``skipped`` (and in the model file's ``skipped_runs``).
@@ -14,11 +21,13 @@ named with the reason in the result's ``skipped`` (and in the model file's ``ski
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -39,19 +48,33 @@ from workbench.analysis import (
     frames_for_prediction,
     load_model,
     matrices,
+    model_id_for,
     predict_frames,
     save_model,
+    table_hash,
 )
-from workbench.app.config import DEFAULT_MODEL, IngestConfig
+from workbench.app.config import IngestConfig
 from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.ingest import IngestResult, ingest
+from workbench.app.perception import PerceptionConfig, compute_features, load_perception_config
 from workbench.app.provenance import package_versions
 from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
-from workbench.core import AnalysisError, UsageError, config_hash, config_to_dict, load_config
-from workbench.store import TABLES, Store, sql_list
+from workbench.core import (
+    AnalysisError,
+    ConfigError,
+    StoreError,
+    UsageError,
+    config_from_mapping,
+    config_hash,
+    config_to_dict,
+    format_for,
+    load_config,
+)
+from workbench.features import PushConfig
+from workbench.store import STORE_FILE, TABLES, ModelEntry, Store, sql_list
 
-__all__ = ["DEFAULT_MODEL", "DatasetResult", "FitResult", "ModelSetup", "PredictResult", "collinearity_note",
-           "fit_model", "load_model_configs", "make_dataset", "predict", "prepare_dataset",
+__all__ = ["DatasetResult", "FitResult", "ModelSetup", "PredictResult", "collinearity_note",
+           "fit_model", "load_model_configs", "make_dataset", "predict", "prepare_dataset", "resolve_model",
            "skipped_dataset_runs"]
 
 
@@ -95,10 +118,12 @@ def skipped_dataset_runs(dataset: Dataset, stage: str = "dataset") -> tuple[Skip
 
 @dataclass(frozen=True)
 class DatasetResult:
-    """What ``workbench dataset`` made: the training table and the file it was written to (if any)."""
+    """What ``workbench dataset`` made: the training table and the file it was written to (if any),
+    in which format."""
 
     dataset: Dataset
     out: Path | None = None
+    fmt: DatasetFormat | None = None
 
     @property
     def skipped(self) -> tuple[SkippedRun, ...]:
@@ -110,7 +135,7 @@ class DatasetResult:
         ds = self.dataset
         return {"n_rows": ds.n_rows, "n_runs": ds.n_runs, "features_hash": ds.features_hash,
                 "push_hash": ds.push_hash, "labels_view": ds.labels_view,
-                "out": str(self.out) if self.out else None,
+                "out": str(self.out) if self.out else None, "format": self.fmt,
                 "dropped": {k: list(v) for k, v in ds.dropped.items()},
                 "skipped": [s.as_dict() for s in self.skipped]}
 
@@ -129,23 +154,27 @@ class DatasetResult:
 
 
 def prepare_dataset(store_root: Path, config: DatasetConfig | None = None, *, out: Path | None = None,
-                    fmt: DatasetFormat = "parquet") -> DatasetResult:
+                    fmt: DatasetFormat | None = None) -> DatasetResult:
     """Build the training table (:func:`make_dataset`) and, when ``out`` is given, write it there as
-    ``fmt`` (parquet, csv or json)."""
+    ``fmt`` (parquet, csv or json; None: the format ``out``'s suffix names, see
+    :func:`~workbench.core.format_for`, checked before the table is built)."""
+    kind = cast("DatasetFormat", format_for(out, fmt)) if out is not None else None
     dataset = make_dataset(store_root, config)
-    if out is not None:
-        export_dataset(dataset.table, fmt, out)
-    return DatasetResult(dataset, out)
+    if out is not None and kind is not None:
+        export_dataset(dataset.table, kind, out)
+    return DatasetResult(dataset, out, kind)
 
 
 @dataclass(frozen=True)
 class FitResult:
-    """What ``workbench fit`` made: the evaluation, the saved model (with its id) and the dataset."""
+    """What ``workbench fit`` made: the evaluation, the saved model (with its id), the model file
+    (``--out`` when given, else the store's), the dataset and the model's registry entry."""
 
     evaluation: Evaluation
     model: PushabilityModel
     path: Path
     dataset: Dataset
+    registered: ModelEntry | None = None
 
     @property
     def skipped(self) -> tuple[SkippedRun, ...]:
@@ -158,9 +187,14 @@ class FitResult:
         return self.evaluation.warnings
 
     def as_dict(self) -> dict[str, Any]:
-        """The evaluation as plain data, with the model file, the model's id and the runs left out."""
+        """The evaluation as plain data, with the model file, the model's id, its registry entry (the
+        store's file, when first and last fitted, whether it was a refit) and the runs left out."""
+        entry = self.registered
+        registry = None if entry is None else {
+            "file": str(entry.path), "created_ns": entry.created_ns, "fitted_ns": entry.fitted_ns,
+            "refitted": entry.refitted}
         return {**self.evaluation.as_dict(), "model": str(self.path), "model_id": self.model.model_id,
-                "skipped": [s.as_dict() for s in self.skipped]}
+                "registered": registry, "skipped": [s.as_dict() for s in self.skipped]}
 
 
 def collinearity_note(coefs: Mapping[str, Any]) -> str:
@@ -174,27 +208,126 @@ def collinearity_note(coefs: Mapping[str, Any]) -> str:
     return f"  note: {text}" if text else ""
 
 
-def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path = DEFAULT_MODEL) -> FitResult:
-    """Build the dataset, fit and evaluate the model, save it to ``out``."""
+def fit_model(store_root: Path, setup: ModelSetup | None = None, out: Path | None = None) -> FitResult:
+    """Build the dataset, fit and evaluate the model, register it in the store (the latest model) and,
+    when ``out`` is given, write it there too.
+
+    The model's id is :func:`~workbench.analysis.model_id_for` of the training table, the configs
+    and the estimator, so a refit of the same data and configs has the same id and replaces the
+    registry's file and row (keeping the row's ``created_ns``)."""
     cfg = setup or ModelSetup()
     fit_cfg = cfg.model
+    if out is not None and not Path(out).parent.is_dir():
+        raise AnalysisError(f"cannot save the model to {out}: directory {Path(out).parent} does not exist")
     dataset = make_dataset(store_root, cfg.dataset)
     data = matrices(dataset.table, fit_cfg.features, fit_cfg.target)
     if data.x.shape[0] < 2:
         raise AnalysisError(f"the dataset has {data.x.shape[0]} usable row(s) (rows with NaN features are "
                             "left out); ingest more runs")
     pipeline, evaluation = fit_and_evaluate(data, fit_cfg)
+    store = Store.open(store_root)
+    data_hash = table_hash(dataset.table)
+    setup_hash = config_hash(cfg)
     model = PushabilityModel(
         pipeline=pipeline, estimator=fit_cfg.estimator, features=tuple(fit_cfg.features),
         target=fit_cfg.target,
         delta_n=fit_cfg.delta_n, p_min=fit_cfg.p_min, features_hash=dataset.features_hash,
-        push_hash=dataset.push_hash, config=config_to_dict(cfg), config_hash=config_hash(cfg),
+        push_hash=dataset.push_hash, config=config_to_dict(cfg), config_hash=setup_hash,
         run_ids=dataset.run_ids, versions=package_versions(),
         metrics={**evaluation.as_dict(), "dropped_runs": {k: list(v) for k, v in dataset.dropped.items()}},
-        skipped_runs=dict(dataset.skipped),
+        skipped_runs=dict(dataset.skipped), data_hash=data_hash,
+        feature_config=_recorded_feature_config(store, dataset.features_hash, dataset.run_ids),
+        model_id=model_id_for(data_hash, setup_hash, fit_cfg.estimator),
     )
-    saved = save_model(model, Path(out))
-    return FitResult(evaluation, saved, Path(out), dataset)
+    entry = store.models.register(_registry_row(model, dataset, evaluation),
+                                  lambda path: save_model(model, path))
+    if out is not None:
+        save_model(model, Path(out))
+    return FitResult(evaluation, model, Path(out) if out is not None else entry.path, dataset, entry)
+
+
+def _registry_row(model: PushabilityModel, dataset: Dataset, evaluation: Evaluation) -> dict[str, Any]:
+    """The model's row of the ``models`` table (the registry fills in the times and the file)."""
+    head = evaluation.headline.metrics
+    return {
+        "model_id": model.model_id, "estimator": model.estimator, "target": model.target,
+        "features": list(model.features), "n_runs": dataset.n_runs, "n_rows": dataset.n_rows,
+        "data_hash": model.data_hash, "config_hash": model.config_hash, "features_hash": model.features_hash,
+        "push_hash": model.push_hash, "split": evaluation.split,
+        "r2": float(head["r2"]), "mae_n": float(head["mae"]), "rmse_n": float(head["rmse"]),
+        "config_json": _json_text(model.config), "metrics_json": _json_text(model.metrics),
+        "workbench_version": str(model.versions.get("workbench", "")),
+    }
+
+
+def _json_text(value: Any) -> str:
+    """``value`` as JSON text with sorted keys, NaN and infinities as null."""
+    def plain(v: Any) -> Any:
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, Mapping):
+            return {str(k): plain(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [plain(x) for x in v]
+        return v
+
+    return json.dumps(plain(value), sort_keys=True, allow_nan=False, default=str)
+
+
+def _perception_from(doc: object, features_hash: str) -> PerceptionConfig | None:
+    """The feature config of plain data ``doc`` when it is one and hashes to ``features_hash``."""
+    if not isinstance(doc, Mapping):
+        return None
+    try:
+        cfg = config_from_mapping(PerceptionConfig, doc, where="the recorded feature config")
+    except (ConfigError, TypeError, ValueError):
+        return None
+    return cfg if cfg.key == features_hash else None
+
+
+def _recorded_feature_config(store: Store, features_hash: str, run_ids: Sequence[str]
+                             ) -> dict[str, Any] | None:
+    """The feature config the store recorded for ``features_hash`` (in the manifest of a run's
+    features), as plain data; None when no run of ``run_ids`` recorded one that hashes to it."""
+    for run_id in run_ids[:5]:
+        try:
+            prov = store.manifest(run_id, features_hash).get("provenance")
+        except StoreError:
+            continue
+        doc = prov.get("feature_config") if isinstance(prov, dict) else None
+        cfg = _perception_from(doc, features_hash)
+        if cfg is not None:
+            return config_to_dict(cfg)
+    return None
+
+
+def _is_model_path(text: str) -> bool:
+    """Whether a ``--model`` value is meant as a file (a separator, ``~``, ``.`` or a ``.pkl`` suffix)."""
+    seps = {"/", os.sep, *([os.altsep] if os.altsep else [])}
+    return (any(s in text for s in seps) or text.startswith(("~", ".")) or text.lower().endswith(".pkl"))
+
+
+def resolve_model(store_root: Path, model: Path | str | None = None) -> tuple[PushabilityModel, Path]:
+    """The model ``model`` names and its file: a model file (a path), else the id or a unique id
+    prefix of a model in the store's registry; None: the store's latest model (the one fitted last).
+
+    An :class:`AnalysisError` for a file that is not a model or a store without models; a
+    :class:`~workbench.store.ModelNameError` (exit status 2) for an id that names no model or several."""
+    text = None if model is None else str(model).strip()
+    if text:
+        path = Path(text).expanduser()
+        if path.is_file() or _is_model_path(text):
+            return load_model(path), path
+    root = Path(store_root)
+    if not (root / STORE_FILE).is_file():
+        what = f"model {text!r}" if text else "the latest model"
+        raise AnalysisError(f"cannot find {what}: there is no store at {root}; pass --model FILE or --store")
+    store = Store.open(root, readonly=True)
+    entry = store.models.resolve(text) if text else store.models.latest()
+    if entry is None:
+        raise AnalysisError(f"no model in the store at {store.root}; fit one with 'workbench fit' or pass "
+                            "--model FILE")
+    return load_model(entry.path), entry.path
 
 
 @dataclass(frozen=True)
@@ -219,25 +352,32 @@ class PredictResult:
                 "predictions": rows, "skipped": [s.as_dict() for s in self.skipped]}
 
 
-def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequence[Path] = (),
-            run_ids: Sequence[str] = (), ingest_config: IngestConfig | None = None, jobs: int = 1,
-            store_predictions: bool = True) -> PredictResult:
-    """Score the target obstacle of every frame of the runs (``run_ids`` plus the bags ``paths``,
-    ingested first when they are not in the store yet).
+def predict(store_root: Path, model_path: Path | str | None = None, *, paths: Sequence[Path] = (),
+            run_ids: Sequence[str] = (), ingest_config: IngestConfig | None = None,
+            config: Path | None = None, jobs: int = 1, store_predictions: bool = True) -> PredictResult:
+    """Score the target obstacle of every frame of the runs (``run_ids`` plus the bags ``paths``).
 
-    Predictions are stored as each run's ``predictions`` under the model's id (replacing earlier
-    ones of the same model) unless ``store_predictions`` is False. A bag that cannot be ingested, or
-    a run whose scoring or storing fails, is skipped (``skipped`` says why) and the others go on; an
+    ``model_path`` names the model (:func:`resolve_model`: a file, a registered id or id prefix;
+    None: the store's latest). Bags not in the store yet are ingested, with the features and push
+    events computed as ``workbench ingest`` does, under the model's feature config (the one the
+    model, or else the store, recorded for its ``features_hash``; else ``[features]``/``[frames]`` of
+    ``config``, the default profile without one); stored bags and named runs without features under
+    the model's config get them computed when that config is known. Predictions are stored as each
+    run's ``predictions`` under the model's id (replacing earlier ones of the same model) unless
+    ``store_predictions`` is False. A bag that cannot be ingested, or a run whose features, scoring
+    or storing fails, is skipped (``skipped`` says why) and the others go on; an
     :class:`AnalysisError` when no bag given could be ingested and no run id was given.
     """
     if not paths and not run_ids:
         raise UsageError("give bags to score or --runs with run ids of the store")
-    model = load_model(model_path)
+    model, model_path = resolve_model(store_root, model_path)
+    perception, push = _model_stages(model, store_root, config)
     results: tuple[IngestResult, ...] = ()
     ids = list(run_ids)
     skipped: dict[str, str] = {}
     if paths:
-        results = tuple(ingest(list(paths), store_root, ingest_config or IngestConfig(), jobs=jobs))
+        results = tuple(ingest(list(paths), store_root, ingest_config or IngestConfig(), jobs=jobs,
+                               perception=perception, push=push))
         failed = [r for r in results if r.run_id is None]
         if failed and len(failed) == len(results) and not ids:
             raise AnalysisError(f"cannot score {failed[0].path}: {failed[0].message}")
@@ -245,6 +385,9 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
         ids += [r.run_id for r in results if r.run_id is not None and r.run_id not in ids]
     store = Store.open(store_root, readonly=not store_predictions)
     ids = store.resolve_runs(ids)  # ids, id prefixes, bag names, paths
+    if perception.key == model.features_hash:
+        skipped.update(_missing_features(store, perception, ids))
+        ids = [r for r in ids if r not in skipped]
     frames = frames_for_prediction(store, ids, model.features_hash)
     scored = set(frames.column("run_id").to_pylist()) if frames.num_rows else set()
     notes = _model_notes(model) + _unscored(store, model, [r for r in ids if r not in scored])
@@ -260,6 +403,38 @@ def predict(store_root: Path, model_path: Path = DEFAULT_MODEL, *, paths: Sequen
     table = pa.concat_tables(scored_tables) if scored_tables else _empty_predictions()
     return PredictResult(table, model, tuple(r for r in ids if r not in skipped), results, tuple(notes),
                          skipped_from("predict", skipped))
+
+
+def _model_stages(model: PushabilityModel, store_root: Path, config: Path | None
+                  ) -> tuple[PerceptionConfig, PushConfig]:
+    """The feature and push configs that new bags are ingested with for ``model``: the feature config
+    it records (else the one the store at ``store_root`` recorded for its ``features_hash``, else the
+    ``[features]``/``[frames]`` of ``config``) and the push config of its dataset (else ``[push]``)."""
+    perception = _perception_from(model.feature_config, model.features_hash)
+    if perception is None and (Path(store_root) / STORE_FILE).is_file():
+        store = Store.open(store_root, readonly=True)
+        recorded = _recorded_feature_config(store, model.features_hash, store.run_ids(model.features_hash))
+        perception = _perception_from(recorded, model.features_hash)
+    if perception is None:
+        perception = load_perception_config(config)
+    dataset = model.config.get("dataset")
+    push_doc = dataset.get("push") if isinstance(dataset, Mapping) else None
+    try:
+        push = (config_from_mapping(PushConfig, push_doc, where="the model's push config")
+                if isinstance(push_doc, Mapping) else load_push_config(config))
+    except (ConfigError, TypeError, ValueError):
+        push = load_push_config(config)
+    return perception, push
+
+
+def _missing_features(store: Store, perception: PerceptionConfig, run_ids: Sequence[str]) -> dict[str, str]:
+    """Compute the features under ``perception`` of the runs that lack them (re-reading their bags);
+    the runs whose features could not be computed, with the reason."""
+    missing = [r for r in run_ids if not store.has_run(r, scope_key=perception.key)]
+    if not missing:
+        return {}
+    results = compute_features(store.root, perception, missing)
+    return {r.run_id: f"features could not be computed: {r.message}" for r in results if r.status == "failed"}
 
 
 def _predict_run(store: Store, model: PushabilityModel, model_path: Path, frames: pa.Table, run_id: str,

@@ -196,18 +196,24 @@ def import_(
 
 @label_app.command()
 def export(
-    out: Annotated[Path | None, typer.Option("--out", help="Output file (default: standard output).")] = None,
-    fmt: Annotated[ExportFormat, typer.Option("--format", help="csv or json.")] = ExportFormat.csv,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Output file, in the format its suffix names (.csv or .json) (default: standard "
+        "output).")] = None,
+    fmt: Annotated[ExportFormat | None, typer.Option(
+        "--format", help="csv or json, whatever the suffix of --out (default: from the suffix of --out; "
+        "csv on standard output).")] = None,
     store: StoreOpt = DEFAULT_STORE,
 ) -> int:
-    """Export the current labels of every run (CSV that 'label import' reads back)."""
+    """Export the current labels of every run (CSV that 'label import' reads back, or a JSON array)."""
     from workbench.app.label import export_labels, export_labels_to
+    from workbench.core import format_for
 
     if out is None:
-        typer.echo(export_labels(store, fmt.value)[0], nl=False)
+        typer.echo(export_labels(store, fmt.value if fmt else "csv")[0], nl=False)
         return EXIT_OK
-    n = export_labels_to(store, out, fmt.value)
-    echo_err(f"wrote the labels of {n} run(s) to {out}")
+    kind = format_for(out, fmt.value if fmt else None, formats=("csv", "json"))
+    n = export_labels_to(store, out, "json" if kind == "json" else "csv")
+    echo_err(f"wrote the labels of {n} run(s) to {out} ({kind})")
     return EXIT_OK
 
 

@@ -1,4 +1,4 @@
-"""Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``.
+"""Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``, ``models``.
 
 Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the use
 cases (and with them scikit-learn and the analysis layer) are imported inside the commands. A run
@@ -6,6 +6,10 @@ the stage failed on is a ``SKIPPED <run> <reason>`` line on standard error (and 
 ``skipped`` list), and the command exits 3. What a fit's numbers cannot carry (too few runs for the
 features, metrics not available) is a ``warning: ...`` line each on standard error (and ``--json``'s
 ``warnings``); the fit still succeeds.
+
+``fit`` registers the model in the store (``models/``, the ``models`` table; ``--out`` writes a copy
+too); ``predict`` and ``report`` use the store's latest model unless ``--model`` names a file or a
+registered id (prefix); ``models`` lists the registry.
 """
 
 from __future__ import annotations
@@ -16,18 +20,24 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from workbench.app.config import DEFAULT_MODEL
 from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err, format_table, split_list
 from workbench.cli.skipped import echo_skipped, skipped_status
+from workbench.core import suffix_help
 
 if TYPE_CHECKING:
+    from workbench.app.model import FitResult
     from workbench.app.push import PushRunResult
 
 __all__ = ["register"]
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML config ([push], [dataset], [model]).")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
-RunsOpt = Annotated[list[str] | None, typer.Option("--runs", help="Run ids (repeatable or comma-separated).")]
+RunsOpt = Annotated[list[str] | None, typer.Option(
+    "--runs", help="Runs: ids, id prefixes, bag names or paths (repeatable or comma-separated).")]
+
+ModelOpt = Annotated[str | None, typer.Option(
+    "--model", metavar="<model>", help="A model file, or the id (or a unique id prefix) of one of the "
+    "store's models, see 'workbench models' (default: the store's latest model).")]
 
 _PREDICT_COLUMNS = ["run_id", "frame_index", "stamp_ns", "obstacle", "f_pred_n", "f_std_n", "p_pushable",
                     "decision", "vpp_class"]
@@ -70,8 +80,10 @@ def push_events(
     """Detect the pushes in stored runs' force streams (tare, onset, f_max, plateau, outcome guess)."""
     from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
     from workbench.cli.output import echo_json, format_rows
+    from workbench.cli.progress import feedback
 
-    results = compute_push_events(store, load_push_config(config), split_list(runs) or None, force=force)
+    with feedback(item_lines=True, err=json_out):
+        results = compute_push_events(store, load_push_config(config), split_list(runs) or None, force=force)
     skipped = skipped_pushes(results)
     if json_out:
         echo_json([_push_record(r) for r in results])
@@ -84,22 +96,26 @@ def push_events(
 def dataset(
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
-    out: Annotated[Path | None, typer.Option("--out", help="Write the table to this file.")] = None,
-    fmt: Annotated[DatasetFormatChoice, typer.Option("--format", help="parquet, csv or json.")]
-    = DatasetFormatChoice.parquet,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help=f"Write the table to this file, in the format its suffix names ({suffix_help()}).")]
+    = None,
+    fmt: Annotated[DatasetFormatChoice | None, typer.Option(
+        "--format", help="parquet, csv or json, whatever the suffix of --out (default: from the suffix).")]
+    = None,
     json_out: JsonOpt = False,
 ) -> int:
     """Build the training table: one row per frame with the target obstacle's features and run labels."""
     from workbench.app.model import load_model_configs, prepare_dataset
     from workbench.cli.output import echo_json
 
-    res = prepare_dataset(store, load_model_configs(config).dataset, out=out, fmt=fmt.value)
+    res = prepare_dataset(store, load_model_configs(config).dataset, out=out, fmt=fmt.value if fmt else None)
     if json_out:
         echo_json(res.as_dict())
     else:
         ds = res.dataset
         typer.echo(format_table(res.per_run(), "table"))
-        typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs" + (f", written to {out}" if out else ""))
+        typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs"
+                   + (f", written to {out} ({res.fmt})" if out else ""))
         for reason, ids in ds.dropped.items():
             if ids:
                 typer.echo(f"left out ({reason}): {', '.join(ids)}")
@@ -116,10 +132,15 @@ def fit(
     seed: Annotated[int | None, typer.Option("--seed", help="Split and estimator seed.")] = None,
     estimator: Annotated[str | None, typer.Option(
         "--estimator", help="censored_bayes (default), bayesian_ridge or gaussian_process.")] = None,
-    out: Annotated[Path, typer.Option("--out", help="Model file to write.")] = DEFAULT_MODEL,
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Also write the model to this file (it is always registered in the store).")] = None,
     json_out: JsonOpt = False,
 ) -> int:
-    """Fit the pushability model with --estimator, evaluate it on both splits and by grouped CV, save it."""
+    """Fit the pushability model with --estimator, evaluate it on both splits and by grouped CV, and
+    register it in the store (the latest model, which predict and report use by default).
+
+    The model id is a hash of the training data, the configs and the estimator: fitting the same
+    data and configs again gives the same id (one registry row; its fit time is updated)."""
     from workbench.app.model import fit_model, load_model_configs
     from workbench.cli.output import echo_json, fit_text
 
@@ -130,6 +151,8 @@ def fit(
         echo_json(res.as_dict())
     else:
         typer.echo(fit_text(res))
+        if res.registered is not None:
+            typer.echo(_registered_text(res, store))
     for line in res.warnings:
         echo_err(f"warning: {line}")
     echo_skipped(res.skipped)
@@ -141,17 +164,22 @@ def predict(
     = None,
     runs: RunsOpt = None,
     store: StoreOpt = DEFAULT_STORE,
-    model: Annotated[Path, typer.Option("--model", help="Model file from 'workbench fit'.")] = DEFAULT_MODEL,
-    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([ingest] section).")] = None,
+    model: ModelOpt = None,
+    config: Annotated[Path | None, typer.Option(
+        "--config", help="TOML config: [ingest]; [features], [frames] and [push] for new bags when the model "
+        "does not record its own.")] = None,
     json_out: JsonOpt = False,
 ) -> int:
-    """Predict f_max, its std, P(pushable) and the decision for every frame's target obstacle."""
+    """Predict f_max, its std, P(pushable) and the decision for every frame's target obstacle.
+
+    Bags not in the store are ingested first, with the features (the model's feature config) and
+    push events, as 'workbench ingest' does; runs without those features get them computed."""
     from workbench.app.config import load_ingest_config
     from workbench.app.model import predict as run_predict
     from workbench.cli.output import echo_json
 
     res = run_predict(store, model, paths=list(paths or []), run_ids=split_list(runs),
-                      ingest_config=load_ingest_config(config))
+                      ingest_config=load_ingest_config(config), config=config)
     for note in res.notes:
         echo_err(f"note: {note}")
     if json_out:
@@ -162,9 +190,41 @@ def predict(
     return skipped_status(res.skipped, len(res.run_ids))
 
 
+def _registered_text(res: FitResult, store: Path) -> str:
+    import time
+
+    entry = res.registered
+    assert entry is not None
+    text = f"registered in {store} as its latest model"
+    if entry.refitted:
+        first = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(entry.created_ns / 1e9))
+        text = f"same data and configs as the fit of {first}, so the same id: {text} again"
+    where = f" (file {entry.path})" if res.path != entry.path else ""
+    return f"{text}{where}; predict and report use it by default, 'workbench models' lists them"
+
+
+def models(
+    store: StoreOpt = DEFAULT_STORE,
+    json_out: JsonOpt = False,
+) -> int:
+    """List the models fitted on the store, the latest first: id, when fitted, estimator, runs and
+    frames, headline metrics (query the models table for configs and every metric)."""
+    from workbench.app.catalog import list_models
+
+    table = list_models(store, full=json_out)
+    if json_out:
+        typer.echo(format_table(table, "json"))
+    elif table.num_rows:
+        typer.echo(format_table(table, "table"))
+    else:
+        typer.echo(f"no models in {store}; fit one with 'workbench fit'")
+    return 0
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``push-events``, ``dataset``, ``fit`` and ``predict`` to ``app``."""
+    """Add ``push-events``, ``dataset``, ``fit``, ``predict`` and ``models`` to ``app``."""
     app.command("push-events")(push_events)
     app.command("dataset")(dataset)
     app.command("fit")(fit)
     app.command("predict")(predict)
+    app.command("models")(models)

@@ -28,7 +28,10 @@ class FormatChoice(enum.StrEnum):
 
 def report(
     store: StoreOpt = DEFAULT_STORE,
-    model: Annotated[Path | None, typer.Option("--model", help="Model file for the model sections.")] = None,
+    model: Annotated[str | None, typer.Option(
+        "--model", metavar="<model>", help="Model of the model sections: a model file, or the id (or a "
+        "unique id prefix) of one of the store's models, see 'workbench models' (default: the store's "
+        "latest model).")] = None,
     fmt: Annotated[FormatChoice, typer.Option("--format", help="Output format.")] = FormatChoice.both,
     out: Annotated[
         Path | None, typer.Option("--out", help="Output folder [default: reports/<store name>/].")
@@ -50,9 +53,11 @@ def report(
     and as SKIPPED lines, and the command exits 3."""
     from workbench.app.report import ReportConfig, make_report
     from workbench.cli.output import report_text
+    from workbench.cli.progress import feedback
 
     config = ReportConfig(run_ids=tuple(split_list(runs)), where=where, max_traces=max_traces)
-    result = make_report(store, out, model_path=model, fmt=fmt.value, config=config)
+    with feedback(item_lines=True):  # a line per section built and per section drawn
+        result = make_report(store, out, model_path=model, fmt=fmt.value, config=config)
     typer.echo(report_text(result))
     echo_skipped(result.skipped)
     return skipped_status(result.skipped)

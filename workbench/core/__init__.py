@@ -23,10 +23,13 @@ from workbench.core.errors import (
     UsageError,
     WorkbenchError,
 )
+from workbench.core.formats import FILE_FORMATS, SUFFIX_FORMATS, format_for, suffix_help
 from workbench.core.params import Interval, OneOf, check_param, validate_dataclass
 
 __all__ = [
+    "FILE_FORMATS",
     "SECTIONS",
+    "SUFFIX_FORMATS",
     "AnalysisError",
     "BagError",
     "ConfigError",
@@ -45,8 +48,10 @@ __all__ = [
     "config_from_mapping",
     "config_hash",
     "config_to_dict",
+    "format_for",
     "load_config",
     "read_config_file",
     "require",
+    "suffix_help",
     "validate_dataclass",
 ]

@@ -17,6 +17,11 @@ the current labels are the ``labels`` view of every DuckDB connection::
     store.labels.write([LabelChange(run_id, "terrain", "flat")], author="ana", source="cli set")
     store.query("SELECT run_id, terrain, valid FROM labels")
 
+Models fitted from the store are registered in it (:class:`ModelRegistry`, ``store.models``; the
+``models`` table), the latest one being the default model of the commands::
+
+    store.models.latest()              # ModelEntry(model_id, created_ns, fitted_ns, path) or None
+
 Runs are named by id, unique id prefix, bag name or path through one resolver
 (:mod:`workbench.store.runs`); the ``run_names`` view gives each run's short id and bag name::
 
@@ -49,6 +54,7 @@ from workbench.store.labels import (
     labels_document,
 )
 from workbench.store.layout import STORE_FILE
+from workbench.store.models import MODELS_TABLE, ModelEntry, ModelNameError, ModelRegistry
 from workbench.store.runs import (
     BAG_SUFFIXES,
     MIN_PREFIX,
@@ -81,6 +87,7 @@ __all__ = [
     "LABELS_SCHEMA_VERSION",
     "LABEL_FIELDS",
     "MIN_PREFIX",
+    "MODELS_TABLE",
     "RUN_NAMES_VIEW",
     "SHORT_ID_LENGTH",
     "STORE_FILE",
@@ -97,6 +104,9 @@ __all__ = [
     "LabelField",
     "LabelLog",
     "LabelValue",
+    "ModelEntry",
+    "ModelNameError",
+    "ModelRegistry",
     "Problem",
     "QueryRefusedError",
     "RunName",

@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 from workbench.store import layout
 from workbench.store.atomic import fsync_dir
 from workbench.store.lock import FileLock
+from workbench.store.models import MODELS_TABLE, ModelRegistry
 from workbench.store.schemas import TABLES, tables_in_scope
 
 __all__ = ["Problem", "ProblemKind", "StoreCheck", "set_aside", "verify_store"]
@@ -163,6 +164,8 @@ def verify_store(root: Path, *, deep: bool = False) -> StoreCheck:
         problem = _check_sqlite(db)
         if problem is not None:
             problems.append(problem)
+    for path, kind, detail in ModelRegistry(root, readonly=True).check():
+        problems.append(Problem(path, kind, detail, table=MODELS_TABLE))
     return StoreCheck(root, len(units), n_files, tuple(problems))
 
 

@@ -11,6 +11,8 @@
     <root>/locks/<stem>.lock                   flock held while <stem> is written, replaced or deleted
     <root>/inputs.sqlite                       (realpath, size, mtime_ns) -> run_id cache
     <root>/labels.sqlite                       append-only label events (see workbench.store.labels)
+    <root>/models/<model_id>.pkl               a registered model (its metadata beside it: .pkl.json)
+    <root>/models/<model_id>.parquet           its row of the models table (written last)
 
 ``<stem>`` names one writable unit: ``<run_id>`` for a run, ``<run_id>@<config_hash>`` for the
 features of a run under one config. The staging directory of a unit is named after its stem, so a
@@ -38,11 +40,15 @@ __all__ = [
     "lock_path",
     "locks_dir",
     "manifest_path",
+    "model_file",
+    "model_row_file",
+    "models_dir",
     "run_dir",
     "runs_dir",
     "staging_dir",
     "staging_path",
     "stem_of",
+    "store_table_glob",
     "table_file",
     "table_glob",
     "unit_dir",
@@ -75,6 +81,11 @@ LAYOUT: Final[dict[str, tuple[str, str]]] = {
     "labels": ("labels.sqlite", "append-only label events (SQLite in WAL mode, one transaction per write, "
                                 "safe with concurrent writers); the current label of a run is its latest "
                                 "event per field"),
+    "model": ("models/{model_id}.pkl", "a model registered by 'workbench fit' (a pickle, written atomically; "
+                                       "its metadata as JSON beside it in {model_id}.pkl.json)"),
+    "model_row": ("models/{model_id}.parquet", "the model's row of the models table, written after its file "
+                                               "(a model is registered iff this exists); replaced when the "
+                                               "same data and configs are fitted again"),
 }
 """Template and meaning of each path, relative to the store root (written into ``store.v1.json``)."""
 
@@ -123,6 +134,18 @@ def labels_db(root: Path) -> Path:
     return root / "labels.sqlite"
 
 
+def models_dir(root: Path) -> Path:
+    return root / "models"
+
+
+def model_file(root: Path, model_id: str) -> Path:
+    return models_dir(root) / f"{check_name('model id', model_id)}.pkl"
+
+
+def model_row_file(root: Path, model_id: str) -> Path:
+    return models_dir(root) / f"{check_name('model id', model_id)}.parquet"
+
+
 def run_dir(root: Path, run_id: str) -> Path:
     return runs_dir(root) / check_name("run id", run_id)
 
@@ -157,6 +180,11 @@ def lock_path(root: Path, stem: str) -> Path:
 def staging_path(root: Path, stem: str, suffix: str = "") -> Path:
     """``staging/<stem>`` (a write in progress) or ``staging/<stem>.<suffix>``."""
     return staging_dir(root) / (f"{stem}.{suffix}" if suffix else stem)
+
+
+def store_table_glob(root: Path, table: str) -> str:
+    """Glob over the row files of a store-scope table (``models/*.parquet``)."""
+    return str(root / table / "*.parquet")
 
 
 def table_glob(root: Path, table: str, *, features: bool) -> str:

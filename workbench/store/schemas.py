@@ -3,7 +3,8 @@
 A table's ``version`` changes whenever its columns change; :data:`STORE_SCHEMA_VERSION` changes when
 the layout or any table changes in a way an older reader cannot read. ``scope`` says where a table
 lives: ``"run"`` tables are written once per input (``runs/<run_id>/``), ``"features"`` tables once
-per run and feature config (``features/<config_hash>/<run_id>/``).
+per run and feature config (``features/<config_hash>/<run_id>/``), ``"store"`` tables one file per
+row under a folder of their name (``models/<model_id>.parquet``: the model registry).
 
 Regenerate the committed files with ``python -m workbench.store [OUT_DIR]`` (default
 ``schemas/store``, relative to the current directory).
@@ -37,7 +38,7 @@ __all__ = [
 
 STORE_SCHEMA_VERSION: Final = 1
 
-Scope = Literal["run", "features"]
+Scope = Literal["run", "features", "store"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -345,7 +346,8 @@ _PREDICTIONS = TableSchema(
         Column("decision_source", _STR, "'model' (class P), 'vpp_static' (class S: not pushable without "
                                         "interaction), 'vpp_override' (class O) or 'missing_features' "
                                         "(class P with a NaN feature: decision unknown)"),
-        Column("model_id", _STR, "id of the model file that made the prediction (its content hash)"),
+        Column("model_id", _STR, "id of the model that made the prediction (models table: a hash of its "
+                                 "training data and configs)"),
     ),
 )
 
@@ -396,9 +398,41 @@ _REPLAY_TRACES = TableSchema(
     compression="snappy",
 )
 
+_MODELS = TableSchema(
+    "models", 1, "the model registry: one row per model 'workbench fit' made from the store, its file "
+    "under models/ (the same data and configs give the same model_id and keep one row)", "store",
+    (
+        Column("model_id", _STR, "the model's id: a hash of the training table, the dataset and fit configs "
+                                 "and the estimator (the same for a refit of the same data and configs)"),
+        Column("created_ns", _I64, "when a model of this id was first fitted, since the Unix epoch", "ns"),
+        Column("fitted_ns", _I64, "when it was last fitted (a refit of the same data and configs updates "
+                                  "this and keeps created_ns); the latest model is the one fitted last",
+               "ns"),
+        Column("estimator", _STR, "the estimator's name ([model] estimator)"),
+        Column("target", _STR, "the label column fitted: 'f_max_n' or 'f_max_raw_n'"),
+        Column("features", pa.list_(_STR), "the model's input columns, in order"),
+        Column("n_runs", _I64, "runs in the training table"),
+        Column("n_rows", _I64, "frames (rows) in the training table"),
+        Column("data_hash", _STR, "hash of the training table's rows and columns"),
+        Column("config_hash", _STR, "hash of the effective dataset and fit configs"),
+        Column("features_hash", _STR, "hash of the feature config of the training data (obstacles "
+                                      "config_hash)"),
+        Column("push_hash", _STR, "hash of the push-detector config that gave f_max (push_events "
+                                  "config_hash)"),
+        Column("split", _STR, "the headline split of the metrics: 'run' or 'random'"),
+        Column("r2", _F64, "R2 on the headline split's test side (NaN when not available)"),
+        Column("mae_n", _F64, "mean absolute error on the headline split's test side", "N"),
+        Column("rmse_n", _F64, "root mean squared error on the headline split's test side", "N"),
+        Column("config_json", _STR, "the effective dataset and fit configs as JSON"),
+        Column("metrics_json", _STR, "the whole evaluation (both splits, CV, coefficients) as JSON"),
+        Column("file", _STR, "the model file, relative to the store root (models/<model_id>.pkl)"),
+        Column("workbench_version", _STR, "workbench package version that fitted the model"),
+    ),
+)
+
 TABLES: Final[Mapping[str, TableSchema]] = {
     t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES, _TARGET_POINTS,
-                        _PUSH_EVENTS, _PREDICTIONS, _REPLAYS, _REPLAY_TRACES)
+                        _PUSH_EVENTS, _PREDICTIONS, _REPLAYS, _REPLAY_TRACES, _MODELS)
 }
 """Every table of the store by name, in the order they are documented."""
 

@@ -6,7 +6,8 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -20,6 +21,7 @@ from workbench.store.atomic import atomic_path, fsync_dir, remove_tree, write_js
 from workbench.store.inputs import InputCache, InputKey
 from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
+from workbench.store.models import ModelRegistry
 from workbench.store.runs import RunName, resolve_runs
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, TableSchema
 from workbench.store.views import (
@@ -64,8 +66,11 @@ class Store:
         self.root = root
         self.readonly = readonly
         self._inputs = InputCache(layout.inputs_db(root), readonly=readonly)
+        self._snapshot: duckdb.DuckDBPyConnection | None = None
         self.labels = LabelLog(layout.labels_db(root), readonly=readonly)
         """The label event log (``labels.sqlite``); its current labels are the ``labels`` view."""
+        self.models = ModelRegistry(root, readonly=readonly)
+        """The model registry (``models/``); its rows are the ``models`` table."""
 
     # -- opening ---------------------------------------------------------------------------------
 
@@ -308,6 +313,10 @@ class Store:
         table's schema.
         """
         schema = self._schema(name)
+        if schema.scope == "store":
+            if run_ids is not None:
+                raise StoreError(f"table {name!r} is not kept per run: read or export it without runs")
+            return self.models.table()
         parts = [t for rid, key in self._units(schema, run_ids, scope_key)
                  if (t := self._read_unit(schema, rid, key)) is not None]
         if not parts:
@@ -319,8 +328,8 @@ class Store:
         and the ``labels`` view of the current labels (a snapshot taken now).
 
         The connection is locked down (see :func:`~workbench.store.views.lock_down`): it reads files
-        only under the store's ``runs/`` and ``features/`` folders, opens no other file, database or
-        extension, and its settings cannot be changed. It can still register Arrow tables and make
+        only under the store's ``runs/``, ``features/`` and ``models/`` folders, opens no other file,
+        database or extension, and its settings cannot be changed. It can still register Arrow tables and make
         temporary views. ``allow_write`` leaves DuckDB's full access on (nothing protects the store)."""
         import duckdb  # heavy: kept out of 'workbench --help'
 
@@ -338,6 +347,24 @@ class Store:
             raise
         return con
 
+    @contextmanager
+    def snapshot(self) -> Iterator[Store]:
+        """Read-only queries inside the block share one connection (:meth:`connect`'s views are
+        made once, not per query: that costs a third of a second on a 90-run store).
+
+        For reads that do not depend on writes made inside the block: the labels view and the
+        tables that had no rows yet are as they were when the block began (tables with files are
+        read at query time). Nested blocks share the outer one's connection."""
+        if self._snapshot is not None:
+            yield self
+            return
+        self._snapshot = self.connect()
+        try:
+            yield self
+        finally:
+            con, self._snapshot = self._snapshot, None
+            con.close()
+
     def query(self, sql: str, *, allow_write: bool = False) -> pa.Table:
         """Run ``sql`` over the table views; StoreError with DuckDB's message for bad SQL.
 
@@ -348,7 +375,8 @@ class Store:
         the store's files."""
         import duckdb
 
-        con = self.connect(allow_write=allow_write)
+        shared = self._snapshot if not allow_write else None
+        con = shared if shared is not None else self.connect(allow_write=allow_write)
         try:
             if not allow_write:
                 check_read_only(con, sql)
@@ -361,7 +389,8 @@ class Store:
         except duckdb.Error as err:
             raise StoreError(f"query failed: {_one_line(err)}") from err
         finally:
-            con.close()
+            if shared is None:
+                con.close()
 
     def export(self, table: str, fmt: ExportFormat, out: Path, *,
                run_ids: Sequence[str] | None = None, scope_key: str | None = None) -> int:

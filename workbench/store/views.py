@@ -91,7 +91,8 @@ def _empty_select(table: TableSchema) -> str:
 
 
 def _source(root: Path, table: TableSchema) -> str | None:
-    pattern = layout.table_glob(root, table.name, features=table.scope == "features")
+    pattern = (layout.store_table_glob(root, table.name) if table.scope == "store"
+               else layout.table_glob(root, table.name, features=table.scope == "features"))
     rel = Path(pattern).relative_to(root)
     files = sorted(root.glob(str(rel)))
     if not files:
@@ -203,15 +204,15 @@ def check_read_only(con: duckdb.DuckDBPyConnection, sql: str) -> None:
 
 def _readable_dirs(root: Path) -> list[Path]:
     """The folders a read-only connection may read: those holding the committed table files."""
-    return [layout.runs_dir(root), layout.features_dir(root)]
+    return [layout.runs_dir(root), layout.features_dir(root), layout.models_dir(root)]
 
 
 def lock_down(con: duckdb.DuckDBPyConnection, root: Path) -> None:
     """Confine ``con`` to reading the store under ``root``, for good.
 
-    After :func:`create_views`: files can be read only under the store's ``runs/`` and ``features/``
-    folders (``allowed_directories``), no other file, URL or database can be opened and no extension
-    installed or loaded (``enable_external_access = false``, no auto-install or auto-load), and the
+    After :func:`create_views`: files can be read only under the store's ``runs/``, ``features/`` and
+    ``models/`` folders (``allowed_directories``), no other file, URL or database can be opened and no
+    extension installed or loaded (``enable_external_access = false``, no auto-install or auto-load), and the
     configuration is locked (``lock_configuration``) so no statement can undo it. It does not stop a
     ``COPY ... TO`` into those folders: :func:`check_read_only` refuses writing statements.
     """
