@@ -54,6 +54,32 @@ def test_the_json_record_has_the_headline_metrics_and_every_coefficient() -> Non
     assert doc["r2"] > 0.8
 
 
+NAMED = ("r2_moved", "mae_moved", "rmse_moved", "n_moved", "r2_all", "r2_censored", "mae_censored",
+         "rmse_censored", "n_censored")
+
+
+def test_every_split_and_the_pooled_cv_carry_the_metrics_under_their_own_names() -> None:
+    _model, ev = fit_and_evaluate(_tiny(30, 5), FitConfig(cv_folds=3))  # half the runs held
+    doc = json.loads(json.dumps(ev.as_dict()))
+    for where in (doc, doc["splits"]["run"], doc["splits"]["random"], doc["cv"]["pooled"]):
+        assert set(NAMED) <= set(where)
+        assert where["n_censored"] > 0
+        assert where["r2"] == where["r2_censored"]
+        assert where["mae"] == where["mae_censored"]
+        assert where["r2_moved"] != where["r2_all"]
+    assert doc["r2_moved"] == doc["splits"]["run"]["r2_moved"]
+    assert doc["n_moved"] + doc["n_censored"] == doc["n_test"]
+
+
+def test_with_no_held_rock_in_the_test_set_every_r2_agrees() -> None:
+    _model, ev = fit_and_evaluate(_data(), FitConfig(cv_folds=3))
+    assert ev.cv is not None
+    for m in (*(s.metrics for s in ev.splits.values()), ev.cv.pooled):
+        assert m["n_censored"] == 0
+        assert m["r2"] == m["r2_moved"] == m["r2_all"] == m["r2_censored"]
+        assert m["mae"] == m["mae_moved"] == m["mae_censored"]
+
+
 def test_the_random_split_can_be_the_headline() -> None:
     _model, ev = fit_and_evaluate(_data(), FitConfig(split="random", cv_folds=0))
     assert ev.as_dict()["split"] == "random"

@@ -94,3 +94,63 @@ def test_every_metric_that_is_not_a_number_has_a_reason() -> None:
     empty = regression_metrics(np.empty(0), np.empty(0), np.empty(0))
     assert set(metric_reasons(empty, np.empty(0), np.empty(0)).values()) == {"no test rows"}
     assert metric_reasons(regression_metrics(y, y, np.ones(3)), y, y) == {}
+
+
+NAMED = ("r2_moved", "mae_moved", "rmse_moved", "n_moved", "r2_all", "r2_censored", "mae_censored",
+         "rmse_censored", "n_censored")
+
+
+def test_with_no_held_rock_every_r2_is_the_same_number() -> None:
+    rng = np.random.default_rng(0)
+    y = rng.normal(10.0, 3.0, size=50)
+    mean = y + rng.normal(0.0, 1.0, size=50)
+    for held in (None, np.zeros(50, dtype=bool)):
+        m = regression_metrics(y, mean, np.ones(50), held)
+        assert set(NAMED) <= set(m)
+        assert m["r2"] == m["r2_moved"] == m["r2_all"] == m["r2_censored"]
+        assert 0.5 < m["r2"] < 1.0
+        assert m["mae"] == m["mae_moved"] == m["mae_censored"]
+        assert m["rmse"] == pytest.approx(m["rmse_moved"]) == m["rmse_censored"]
+        assert (m["n_moved"], m["n_censored"]) == (50, 0)
+
+
+def test_held_rocks_are_scored_three_ways_each_under_its_own_name() -> None:
+    y = np.array([5.0, 10.0, 15.0, 20.0, 20.0])
+    held = np.array([False, False, False, True, True])
+    mean = np.array([6.0, 9.0, 15.0, 30.0, 18.0])  # a held rock above its bound, one 2 N below
+    m = regression_metrics(y, mean, np.ones(5), held)
+    # moved rocks only: errors -1, 1, 0 around a mean target of 10
+    assert m["n_moved"] == 3
+    assert m["r2_moved"] == pytest.approx(1 - 2 / 50)
+    assert m["mae_moved"] == pytest.approx(2 / 3)
+    assert m["rmse_moved"] == pytest.approx(math.sqrt(2 / 3))
+    # every row, the bound as the target: the held rock predicted at 30 N errs by 10 N
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    assert m["r2_all"] == pytest.approx(1 - (1 + 1 + 0 + 100 + 4) / ss_tot)
+    # censoring-aware: above the bound is no error, 2 N below it is 2 N
+    assert m["r2_censored"] == pytest.approx(1 - (1 + 1 + 0 + 0 + 4) / ss_tot)
+    assert m["mae_censored"] == pytest.approx(4 / 5)
+    assert m["rmse_censored"] == pytest.approx(math.sqrt(6 / 5))
+    assert (m["r2"], m["mae"], m["rmse"]) == (m["r2_censored"], m["mae_censored"], m["rmse_censored"])
+    assert m["n_censored"] == 2
+
+
+def test_metrics_of_moved_rocks_without_enough_of_them_say_why() -> None:
+    y = np.array([5.0, 20.0, 21.0])
+    mean = np.array([6.0, 25.0, 30.0])
+    one = np.array([False, True, True])
+    m = regression_metrics(y, mean, np.ones(3), one)
+    assert math.isnan(m["r2_moved"])
+    assert m["mae_moved"] == pytest.approx(1.0)
+    assert math.isfinite(m["r2_all"])
+    reasons = metric_reasons(m, y, mean, one)
+    assert reasons["r2_moved"] == "1 test row(s) whose rock moved; R2 needs at least 2"
+    none = np.ones(3, dtype=bool)
+    m = regression_metrics(y, mean, np.ones(3), none)
+    reasons = metric_reasons(m, y, mean, none)
+    assert m["n_moved"] == 0
+    assert reasons["mae_moved"] == "no test row whose rock moved (all 3 held: lower bounds only)"
+    assert reasons["rmse_moved"] == reasons["mae_moved"]
+    assert "R2 needs at least 2" in reasons["r2_moved"]
+    assert "lower bounds" in reasons["r2_censored"]
+    assert "r2_all" not in reasons  # the ordinary formula takes the bounds as targets

@@ -4,9 +4,18 @@
 the run's labels and f_max); :func:`fit_and_evaluate` fits an estimator of :data:`ESTIMATORS` and
 measures it on both splits and grouped cross-validation, with warnings where the data cannot carry
 the numbers (:mod:`~workbench.analysis.diagnostics`); :func:`save_model` / :func:`load_model`
-keep it with its provenance; :func:`predict_frames` scores new frames.
+keep it with its provenance; :func:`predict_frames` scores new frames; :func:`coverage_study`
+checks by simulation that the linear models' 95 % intervals cover a known truth 95 % of the time.
 """
 
+from workbench.analysis.calibration import (
+    CALIBRATION_VARIANTS,
+    CalibrationCampaign,
+    CalibrationSetup,
+    CoverageSummary,
+    calibration_campaign,
+    coverage_study,
+)
 from workbench.analysis.config import DEFAULT_FEATURES, FEATURE_COLUMNS, DatasetConfig, FitConfig, SplitKind
 from workbench.analysis.dataset import (
     DATASET_COLUMNS,
@@ -76,12 +85,15 @@ from workbench.analysis.model import (
     PushabilityModel,
     check_features,
     load_model,
+    model_id_for,
     save_model,
+    table_hash,
 )
 from workbench.analysis.predict import DECISIONS, PREDICTION_COLUMNS, predict_frames
 from workbench.analysis.splits import grouped_folds, split_indices
 
 __all__ = [
+    "CALIBRATION_VARIANTS",
     "DATASET_COLUMNS",
     "DATASET_VERSION",
     "DECISIONS",
@@ -99,7 +111,10 @@ __all__ = [
     "Z68",
     "Z95",
     "Adequacy",
+    "CalibrationCampaign",
+    "CalibrationSetup",
     "Coefficient",
+    "CoverageSummary",
     "CvResult",
     "Dataset",
     "DatasetConfig",
@@ -117,10 +132,12 @@ __all__ = [
     "WarningLog",
     "adequacy",
     "build_dataset",
+    "calibration_campaign",
     "check_features",
     "coefficients",
     "collect_warnings",
     "collinearity_warning",
+    "coverage_study",
     "decision_metrics",
     "evaluate_split",
     "export_dataset",
@@ -137,6 +154,7 @@ __all__ = [
     "make_estimator",
     "matrices",
     "metric_reasons",
+    "model_id_for",
     "p_pushable",
     "predict_frames",
     "predict_normal",
@@ -149,6 +167,7 @@ __all__ = [
     "save_model",
     "score",
     "split_indices",
+    "table_hash",
     "truth_sidecar",
     "variance_inflation",
 ]

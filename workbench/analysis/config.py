@@ -80,8 +80,10 @@ class FitConfig:
     """The model and its evaluation.
 
     ``estimator``: a name of :data:`workbench.analysis.ESTIMATORS`: ``censored_bayes`` (the default: the
-    study's Bayesian linear model, with runs whose rock held as lower bounds of the force it needs),
-    ``bayesian_ridge`` (the study's, every peak an exact target) or ``gaussian_process``. ``split``: the
+    study's Bayesian linear model, with runs whose rock held as lower bounds of the force it needs and
+    its uncertainty measured over runs, not frames: a run's frames are not independent samples),
+    ``bayesian_ridge`` (the study's, every peak an exact target, every frame an independent sample) or
+    ``gaussian_process``. ``split``: the
     split whose metrics are the headline (``run``: grouped by run, the default; ``random``: the study's
     frame shuffle, which leaks); both are always computed, plus ``cv_folds``-fold grouped
     cross-validation (0 turns it off). ``test_size`` is a share of frames (``random``) or of runs

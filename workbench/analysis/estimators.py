@@ -2,8 +2,14 @@
 predictive normal distribution.
 
 ``censored_bayes`` (the default) is the study's Bayesian linear model with the runs where the rock
-held treated as lower bounds of the force it needs (:mod:`workbench.analysis.censored`);
-``bayesian_ridge`` is the study's model as published (every peak an exact target);
+held treated as lower bounds of the force it needs (:mod:`workbench.analysis.censored`), fitted on
+every frame with its uncertainty measured over runs (a leave-one-run-out jackknife), so its
+coefficient and predictive standard deviations count runs, not the near-identical frames of each
+run (fitted without the runs, as :func:`fit_estimator` does when it is given no ``groups``, the same
+fit counts every frame as an independent sample: the same coefficients and predictions, standard
+deviations up to sqrt(frames per run) too small; that is how it reported before);
+``bayesian_ridge`` is the study's model as published (every peak an exact target, every frame a
+sample);
 ``gaussian_process`` (an RBF kernel plus white noise on the standardised features) is the non-linear
 comparison. All predict a mean and a standard deviation that includes the noise, so the predictive
 intervals can be checked against held-out runs.
@@ -33,7 +39,11 @@ _BATCH: Final = 65_536
 class EstimatorSpec:
     """A regressor the fit can use: ``build(config)`` returns an unfitted Pipeline; ``linear`` says
     whether it has coefficients; ``max_rows(config)`` caps the training rows (None: all);
-    ``censored``: its model takes ``censored=`` in ``fit`` (lower-bound targets)."""
+    ``censored``: its model takes ``censored=`` in ``fit`` (lower-bound targets); ``grouped``: its
+    model takes ``groups=`` (the run of each row) in ``fit`` and measures its uncertainty over runs;
+    ``revision`` counts changes to what the estimator computes from the same rows and config (a
+    model's identity should include it: ``censored_bayes`` 2 measures its uncertainty over runs,
+    where 1 counted every frame as independent)."""
 
     name: str
     description: str
@@ -41,6 +51,8 @@ class EstimatorSpec:
     linear: bool
     max_rows: Callable[[FitConfig], int | None]
     censored: bool = False
+    grouped: bool = False
+    revision: int = 1
 
 
 def _bayesian_ridge(config: FitConfig) -> Any:
@@ -77,8 +89,9 @@ def _gaussian_process(config: FitConfig) -> Any:
 
 ESTIMATORS: Final[Mapping[str, EstimatorSpec]] = {
     "censored_bayes": EstimatorSpec(
-        "censored_bayes", "StandardScaler + Bayesian linear regression, held rocks as lower bounds (Tobit)",
-        _censored_bayes, True, lambda _cfg: None, censored=True),
+        "censored_bayes", "StandardScaler + Bayesian linear regression, held rocks as lower bounds (Tobit), "
+        "its uncertainty measured over runs", _censored_bayes, True, lambda _cfg: None, censored=True,
+        grouped=True, revision=2),
     "bayesian_ridge": EstimatorSpec("bayesian_ridge", "StandardScaler + BayesianRidge (the study's model)",
                                     _bayesian_ridge, True, lambda _cfg: None),
     "gaussian_process": EstimatorSpec(
@@ -104,10 +117,13 @@ def make_estimator(config: FitConfig) -> Any:
 
 
 def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray,
-                  censored: npt.NDArray[np.bool_] | None = None) -> Any:
+                  censored: npt.NDArray[np.bool_] | None = None,
+                  groups: npt.NDArray[np.int64] | None = None) -> Any:
     """Fit a new Pipeline on features ``x`` (n, d) and target ``y`` (n,); estimators with a row cap
     train on a random subset (seeded by ``config.seed``). ``censored`` (n,) marks lower-bound
-    targets; estimators that cannot use it treat every target as exact."""
+    targets; estimators that cannot use it treat every target as exact. ``groups`` (n,) is the run
+    of each row: a ``grouped`` estimator measures its uncertainty over runs (None: every row is
+    independent)."""
     if x.shape[0] < 2:
         raise AnalysisError(f"need at least 2 training rows to fit; got {x.shape[0]}")
     spec = _spec(config.estimator)
@@ -116,11 +132,14 @@ def fit_estimator(config: FitConfig, x: FloatArray, y: FloatArray,
         rows = np.sort(np.random.default_rng(config.seed).choice(x.shape[0], size=cap, replace=False))
         x, y = x[rows], y[rows]
         censored = None if censored is None else censored[rows]
+        groups = None if groups is None else groups[rows]
     pipeline = spec.build(config)
+    params: dict[str, Any] = {}
     if spec.censored:
-        pipeline.fit(x, y, model__censored=censored)
-    else:
-        pipeline.fit(x, y)
+        params["model__censored"] = censored
+    if spec.grouped and groups is not None:
+        params["model__groups"] = groups
+    pipeline.fit(x, y, **params)
     return pipeline
 
 
@@ -142,9 +161,10 @@ class Coefficient:
     deviation of the feature (N per sd, "standardised"), ``coef_original``/``std_original`` per unit
     of the feature (N per m, per rad, ...).
 
-    The posterior treats rows as independent. Frames of one run share its label, so with F
-    near-identical frames per run the honest spread is up to sqrt(F) times larger; the grouped
-    cross-validation's fold-to-fold spread shows how much the fit really varies.
+    ``censored_bayes`` measures ``std`` over runs (fitted with the run of each row: see
+    :mod:`~workbench.analysis.censored`). ``bayesian_ridge`` (and ``censored_bayes`` fitted without
+    the runs) counts frames as independent rows; a run's frames share its label, so with F
+    near-identical frames per run its honest spread is up to sqrt(F) times larger than its ``std``.
 
     ``vif``: the feature's variance inflation factor over the training rows, 1 / (1 - R^2) of the
     feature regressed on the others (:func:`variance_inflation`). Above :data:`VIF_COLLINEAR` the

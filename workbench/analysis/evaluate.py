@@ -4,7 +4,13 @@
 whose :meth:`~Evaluation.as_dict` is what ``workbench fit --json`` prints: the headline split's
 metrics at the top level, both splits under ``splits``, the folds under ``cv`` (with the pooled
 out-of-fold metrics: a fold of one run has no R2 of its own, its frames share one f_max) and the
-final model's coefficients. A metric that is not a number a person can read is NaN (``null`` in
+final model's coefficients. Every split, fold and the pooled CV carry the metrics under the names
+of what they count (:func:`score`): ``r2_moved``, ``mae_moved``, ``rmse_moved`` over the ``n_moved``
+test rows whose rock moved; ``r2_all``, the ordinary R2 of every test row with a held rock's bound
+as its target; ``r2_censored``, ``mae_censored``, ``rmse_censored``, censoring-aware (a held rock
+predicted at or above its bound has no error), over every row, ``n_censored`` of them held; the
+unqualified ``r2``, ``mae`` and ``rmse`` are the censoring-aware ones, as they always were. A
+metric that is not a number a person can read is NaN (``null`` in
 JSON) with its reason under ``unavailable``; ``warnings`` holds one line for each reason the numbers
 may mean little (:mod:`~workbench.analysis.diagnostics`), the warnings the estimator raised while
 fitting among them.
@@ -47,13 +53,21 @@ __all__ = ["CvResult", "Evaluation", "SplitPrediction", "SplitResult", "evaluate
            "predict_split", "score"]
 
 FloatArray = npt.NDArray[np.float64]
-_HEADLINE = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "precision", "recall", "f1")
+_NOTED = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "precision", "recall", "f1")
+"""The headline metrics a fit's warnings name when they are not available."""
+_HEADLINE = (*_NOTED[:3], "r2_moved", "mae_moved", "rmse_moved", "r2_all", "r2_censored", "mae_censored",
+             "rmse_censored", "n_moved", "n_censored", *_NOTED[3:])
+"""The headline split's metrics at the top of :meth:`Evaluation.as_dict` (``workbench fit --json``)."""
 
 
 def score(y: FloatArray, mean: FloatArray, std: FloatArray, config: FitConfig,
           censored: npt.NDArray[np.bool_] | None = None) -> dict[str, float]:
     """Regression, calibration and decision metrics of predictions against ``y`` (``censored`` rows:
-    ``y`` is a lower bound, see :func:`~workbench.analysis.metrics.regression_metrics`)."""
+    ``y`` is a lower bound): every key of :func:`~workbench.analysis.metrics.regression_metrics`
+    (``r2_moved``, ``mae_moved``, ``rmse_moved``, ``n_moved`` on the rows whose rock moved;
+    ``r2_all`` the ordinary R2 of every row; ``r2_censored``, ``mae_censored``, ``rmse_censored``
+    censoring-aware, which ``r2``, ``mae`` and ``rmse`` are too; ``n_censored``) and of
+    :func:`~workbench.analysis.metrics.decision_metrics`."""
     out = regression_metrics(y, mean, std, censored)
     out.update(decision_metrics(y, p_pushable(mean, std, config.delta_n), config.delta_n, config.p_min,
                                 censored))
@@ -66,9 +80,10 @@ def _rows(mask: npt.NDArray[np.bool_] | None, idx: npt.NDArray[np.int64]) -> npt
 
 @dataclass(frozen=True)
 class SplitResult:
-    """Metrics on the test side of one split. ``shared_runs``: runs with rows on both sides (0 for
-    the run split; most runs for the random split: the leak). ``unavailable``: why each metric that
-    is NaN (not a number a person can read) is not available, by name."""
+    """Metrics on the test side of one split (the keys of :func:`score`). ``shared_runs``: runs with
+    rows on both sides (0 for the run split; most runs for the random split: the leak).
+    ``unavailable``: why each metric that is NaN (not a number a person can read) is not available,
+    by name."""
 
     split: SplitKind
     n_train: int
@@ -91,7 +106,8 @@ class CvResult:
     their mean and standard deviation over the folds where they are defined (``n_defined`` folds;
     ``unavailable``: why a mean is not), the runs each fold tests (``fold_test_runs``), and the
     ``pooled`` metrics of every row's out-of-fold prediction scored together (defined where a fold of
-    one run has no R2 of its own; ``pooled_unavailable`` likewise)."""
+    one run has no R2 of its own; ``pooled_unavailable`` likewise). Every metric dict has the keys
+    of :func:`score` (the folds' mean and std leave out the row counts)."""
 
     folds: tuple[Mapping[str, float], ...]
     mean: Mapping[str, float]
@@ -209,7 +225,8 @@ def predict_split(data: Matrices, config: FitConfig, train: npt.NDArray[np.intp]
     """Fit on rows ``train`` of ``data`` and predict rows ``test``: the fit and the predictions
     :func:`evaluate_split` scores, for ``(train, test)`` from
     :func:`~workbench.analysis.split_indices`."""
-    model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train))
+    model = fit_estimator(config, data.x[train], data.y[train], _rows(data.censored, train),
+                          data.groups[train])
     mean, std = predict_normal(model, data.x[test])
     held = _rows(data.censored, test)
     held = np.zeros(test.size, dtype=bool) if held is None else held
@@ -231,7 +248,7 @@ def _cv(data: Matrices, config: FitConfig, log: WarningLog) -> CvResult | None:
         folds.append(m)
         reasons.append(metric_reasons(m, p.y, p.mean, p.censored))
         test_runs.append(int(np.unique(data.groups[test]).size))
-    keys = [k for k in folds[0] if k not in ("n", "n_censored")]
+    keys = [k for k in folds[0] if k not in ("n", "n_moved", "n_censored")]
     n_defined = {k: sum(math.isfinite(f[k]) for f in folds) for k in keys}
     mean_m = {k: float(np.nanmean([f[k] for f in folds])) if n_defined[k] else math.nan for k in keys}
     std_m = {k: float(np.nanstd([f[k] for f in folds])) if n_defined[k] else math.nan for k in keys}
@@ -262,7 +279,7 @@ def fit_and_evaluate(data: Matrices, config: FitConfig) -> tuple[Any, Evaluation
                             f"{np.unique(data.groups).size}")
     cv = _cv(data, config, log)
     with collect_warnings(log, "final fit"):
-        final = fit_estimator(config, data.x, data.y, data.censored)
+        final = fit_estimator(config, data.x, data.y, data.censored, data.groups)
     coefs, intercept = coefficients(final, config.features)
     if coefs:
         vif = np.minimum(variance_inflation(data.x), _VIF_CAP)  # finite: JSON (the model file) has no inf
@@ -288,7 +305,7 @@ def _metric_notes(splits: Mapping[SplitKind, SplitResult], cv: CvResult | None) 
         out += _reason_lines(f"{kind} split", s.unavailable)
     if cv is not None:
         out += _reason_lines(f"grouped {len(cv.folds)}-fold CV", cv.unavailable)
-        for k in _HEADLINE:
+        for k in _NOTED:
             if 0 < cv.n_defined.get(k, 0) < len(cv.folds):
                 i, why = next((i, r[k]) for i, r in enumerate(cv.fold_unavailable, start=1) if k in r)
                 out.append(f"grouped {len(cv.folds)}-fold CV: {_LABELS.get(k, k)} is the mean of the "
@@ -300,7 +317,7 @@ def _metric_notes(splits: Mapping[SplitKind, SplitResult], cv: CvResult | None) 
 
 def _reason_lines(what: str, unavailable: Mapping[str, str]) -> list[str]:
     by_reason: dict[str, list[str]] = {}
-    for k in _HEADLINE:
+    for k in _NOTED:
         if k in unavailable:
             by_reason.setdefault(unavailable[k], []).append(_LABELS.get(k, k))
     return [f"{what}: {', '.join(ks)} not available: {why}" for why, ks in by_reason.items()]

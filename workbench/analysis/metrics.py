@@ -40,38 +40,76 @@ def p_pushable(mean: npt.ArrayLike, std: npt.ArrayLike, delta_n: float) -> Float
 
 def regression_metrics(y: npt.ArrayLike, mean: npt.ArrayLike, std: npt.ArrayLike,
                        censored: npt.ArrayLike | None = None) -> dict[str, float]:
-    """R2, MAE, RMSE (N) and the share of ``y`` inside the 68 % and 95 % predictive intervals.
+    """Regression errors (N) and the share of ``y`` inside the 68 % and 95 % predictive intervals,
+    under the names of what each one counts.
 
-    ``censored`` (n,) marks rows whose ``y`` is a lower bound (the rock held at that force): a
-    prediction at or above the bound has no error there, one below it errs by the shortfall, and its
-    interval covers the row when its upper end reaches the bound. Also ``mean_std_n`` (average
-    predictive standard deviation), ``n`` and ``n_censored``. R2 is NaN where it would not be a
-    number a person can read: fewer than two rows, fewer than two exact (not censored) targets, a
-    constant ``y`` (one run's frames share its f_max) or below :data:`R2_FLOOR`;
-    :func:`metric_reasons` says which.
+    ``censored`` (n,) marks rows whose ``y`` is a lower bound: the rock held, so it needs at least
+    the peak the arm reached. The metrics, with ``err = y - mean``:
+
+    * ``r2_moved``, ``mae_moved``, ``rmse_moved`` over the ``n_moved`` rows whose rock moved (not
+      censored): the ordinary R2 (``1 - sum(err^2) / sum((y - mean(y))^2)`` over those rows), mean
+      absolute error and root mean square error, as any other study would compute them.
+    * ``r2_all``: the ordinary R2 formula over every row, a censored row's bound taken as its target
+      (a held rock predicted above its bound counts as an error).
+    * ``r2_censored``, ``mae_censored``, ``rmse_censored``: censoring-aware, over every row: a
+      censored row predicted at or above its bound has no error, one predicted below it errs by the
+      shortfall (``max(err, 0)``); the exact rows err as usual. ``r2_censored`` divides by the
+      spread of every row's ``y`` (bounds included) and needs at least two exact rows.
+    * ``r2``, ``mae``, ``rmse``: the censoring-aware ones again (``r2_censored`` ...), under the
+      names they have always had.
+    * ``coverage_68``, ``coverage_95``: share of rows inside the central interval, censoring-aware
+      (a censored row is inside when the interval's upper end reaches its bound); ``mean_std_n``:
+      the average predictive standard deviation; ``n``, ``n_moved``, ``n_censored``: row counts.
+
+    With no censored row every R2 is the same number (and ``mae_moved`` is ``mae``). An R2 is NaN
+    where it would not be a number a person can read: fewer than two rows, fewer than two exact
+    (not censored) targets for ``r2_censored``, a constant ``y`` (one run's frames share its f_max)
+    or below :data:`R2_FLOOR`; ``mae_moved`` and ``rmse_moved`` are NaN without a moved row.
+    :func:`metric_reasons` says why.
     """
     yt = np.asarray(y, dtype=np.float64)
     mu = np.asarray(mean, dtype=np.float64)
     sd = np.asarray(std, dtype=np.float64)
     cens = _censored(censored, yt.size)
     n = yt.size
+    n_cens = int(cens.sum())
+    nan = math.nan
     if n == 0:
-        nan = math.nan
-        return {"n": 0, "n_censored": 0, "r2": nan, "mae": nan, "rmse": nan, "coverage_68": nan,
-                "coverage_95": nan, "mean_std_n": nan}
+        return {"n": 0, "n_moved": 0, "n_censored": 0, "r2": nan, "mae": nan, "rmse": nan,
+                **dict.fromkeys(_NAMED, nan), "coverage_68": nan, "coverage_95": nan, "mean_std_n": nan}
     err = _errors(yt, mu, cens)
-    ss_res = float(np.sum(err * err))
     absz = np.abs(err)
+    r2_c = _r2(yt, err, cens)[0]
+    mae_c = float(np.mean(absz))
+    rmse_c = math.sqrt(float(np.sum(err * err)) / n)
+    moved = ~cens
+    plain = yt - mu
+    em = plain[moved]
     return {
         "n": n,
-        "n_censored": int(cens.sum()),
-        "r2": _r2(yt, err, cens)[0],
-        "mae": float(np.mean(absz)),
-        "rmse": math.sqrt(ss_res / n),
+        "n_moved": n - n_cens,
+        "n_censored": n_cens,
+        "r2": r2_c,
+        "mae": mae_c,
+        "rmse": rmse_c,
+        "r2_moved": _r2(yt[moved], em, np.zeros(em.size, dtype=bool), _MOVED)[0],
+        "mae_moved": float(np.mean(np.abs(em))) if em.size else nan,
+        "rmse_moved": math.sqrt(float(np.mean(em * em))) if em.size else nan,
+        "r2_all": _r2(yt, plain, np.zeros(n, dtype=bool))[0],
+        "r2_censored": r2_c,
+        "mae_censored": mae_c,
+        "rmse_censored": rmse_c,
         "coverage_68": float(np.mean(absz <= Z68 * sd)),
         "coverage_95": float(np.mean(absz <= Z95 * sd)),
         "mean_std_n": float(np.mean(sd)),
     }
+
+
+_NAMED: Final = ("r2_moved", "mae_moved", "rmse_moved", "r2_all", "r2_censored", "mae_censored",
+                 "rmse_censored")
+"""The metrics of :func:`regression_metrics` named after what they count (``r2``, ``mae`` and
+``rmse`` are the ``*_censored`` ones)."""
+_MOVED: Final = "test row(s) whose rock moved"
 
 
 def metric_reasons(metrics: Mapping[str, float], y: npt.ArrayLike, mean: npt.ArrayLike,
@@ -91,8 +129,16 @@ def metric_reasons(metrics: Mapping[str, float], y: npt.ArrayLike, mean: npt.Arr
             out[key] = "no test rows"
         elif bad_pred:
             out[key] = f"{bad_pred} of {mu.size} predictions are not finite numbers"
-        elif key == "r2":
+        elif key in ("r2", "r2_censored"):
             out[key] = _r2(yt, _errors(yt, mu, cens), cens)[1] or "not a finite number"
+        elif key == "r2_moved":
+            moved = ~cens
+            out[key] = _r2(yt[moved], yt[moved] - mu[moved], np.zeros(int(moved.sum()), dtype=bool),
+                           _MOVED)[1] or "not a finite number"
+        elif key == "r2_all":
+            out[key] = _r2(yt, yt - mu, np.zeros(yt.size, dtype=bool))[1] or "not a finite number"
+        elif key in ("mae_moved", "rmse_moved") and not (~cens).any():
+            out[key] = f"no test row whose rock moved (all {yt.size} held: lower bounds only)"
         else:
             out[key] = "not a finite number"
     return out
@@ -109,12 +155,14 @@ def _errors(yt: FloatArray, mu: FloatArray, cens: npt.NDArray[np.bool_]) -> Floa
     return err
 
 
-def _r2(yt: FloatArray, err: FloatArray, cens: npt.NDArray[np.bool_]) -> tuple[float, str | None]:
-    """R2 of errors ``err`` against targets ``yt``, or NaN and why it is not available."""
+def _r2(yt: FloatArray, err: FloatArray, cens: npt.NDArray[np.bool_], rows: str = "test row(s)"
+        ) -> tuple[float, str | None]:
+    """R2 of errors ``err`` against targets ``yt`` (``cens``: which are bounds), or NaN and why it is
+    not available (``rows`` names the rows in that reason)."""
     n = yt.size
     n_exact = n - int(cens.sum())
     if n < 2:
-        return math.nan, f"{n} test row(s); R2 needs at least 2"
+        return math.nan, f"{n} {rows}; R2 needs at least 2"
     if n_exact < 2:
         return math.nan, (f"{n - n_exact} of {n} test rows are lower bounds (rocks that held): R2 needs "
                           "at least 2 exact targets (MAE and RMSE count only shortfalls below the bounds)")
