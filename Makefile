@@ -9,8 +9,17 @@ $(STAMP): pyproject.toml uv.lock scripts/setup.sh
 
 setup: $(STAMP)
 
+# The demo keeps a report made from the same runs, labels and configs, which a change of the report
+# code does not alter: the report is drawn again when that code is newer. Then the README's figure
+# and the numbers it is drawn from go to docs/ (tests/report/test_readme_figure.py checks them).
+DEMO := reports/demo
 demo: $(STAMP)
-	$(VENV)/bin/workbench demo
+	@if [ -f $(DEMO)/report.html ] && [ -n "$$(find workbench/report -name '*.py' -newer $(DEMO)/report.html)" ]; \
+		then rm $(DEMO)/report.html; fi
+	$(VENV)/bin/workbench demo --out $(DEMO)
+	cp $(DEMO)/figures/force_by_terrain_rock.png docs/demo-force-by-terrain-rock.png
+	cp $(DEMO)/data/force__force_by_terrain_rock.csv docs/demo-force-by-terrain-rock.csv
+	cp $(DEMO)/data/force__run_f_max.csv docs/demo-force-runs.csv
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check workbench tests bench scripts

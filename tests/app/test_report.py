@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 import sys
 from pathlib import Path
@@ -75,7 +76,7 @@ def test_theta_and_volume_csvs_hold_running_means_and_the_groups_mean_and_std(kn
     assert float(running[-1]["running_mean_rad"]) == pytest.approx(np.mean(flat), abs=1e-12)
     assert float(running[2]["running_std_rad"]) == pytest.approx(np.std(flat[:3], ddof=1), abs=1e-12)
     vol = read_csv(tmp_path / "out/data/volume__volume_summary.csv")
-    assert [r["rock"] for r in vol] == ["r1", "r2"]  # ordered by mean estimated volume
+    assert [r["rock"] for r in vol] == ["r1", "r2"]  # no simulator truth for these bags: by name
     r2 = [v for r in KNOWN if r.rock == "r2" and r.valid for v in r.volume_m3]
     assert float(vol[1]["mean_m3"]) == pytest.approx(np.mean(r2), abs=1e-15)
 
@@ -188,3 +189,42 @@ def test_an_unlabelled_store_still_reports_force_as_missing_labels(tmp_path):
     assert "no labels" in str(ctx.section("force").missing)
     label_runs(store, KNOWN[:2])
     assert build_context(tmp_path / "nolabels").section("force").missing is None
+
+
+def test_the_force_caption_says_what_the_limit_is_and_how_many_runs_read_above_it(known_store, tmp_path):
+    ctx = build_context(known_store)
+    force = ctx.section("force")
+    # run_c (flat, r2) peaks at 25 N, above the 20 N limit; the known labels carry no outcome
+    assert "the arm's limit on the force along the push direction" in force.caption
+    assert "whole tared force vector" in force.caption
+    assert "1 of 5 runs read above δ (up to 25 N); 0 of them held, 1 without an outcome label." in (
+        force.caption)
+    rows = {(r["terrain"], r["rock"]): r for r in force.table("force_by_terrain_rock").records()}
+    assert [r["n_held"] for r in rows.values()] == [0, 0, 0]
+    names = {r["run_id"]: r["name"] for r in force.table("run_f_max").records()}
+    assert names["run_a"] == "run_a.mcap"
+
+
+def test_held_runs_are_counted_per_group_from_the_outcome_labels(known_store):
+    from workbench.store import LabelChange
+
+    change = LabelChange("run_c", "outcome", "not_moved")
+    Store.open(known_store).labels.write([change], author="t", source="t")
+    force = build_context(known_store).section("force")
+    rows = {(r["terrain"], r["rock"]): r for r in force.table("force_by_terrain_rock").records()}
+    assert rows["flat", "r2"]["n_held"] == 1
+    assert "1 of 5 runs read above δ (up to 25 N); 1 of them held." in force.caption
+
+
+def test_rocks_are_ordered_by_the_true_volume_of_the_simulators_sidecars(tmp_path):
+    store = Store.open(tmp_path / "truth", create=True)
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    truth = {"r1": 0.05, "r2": 0.001}  # the reverse of the estimates' order (r1 ~0.011 m3, r2 ~0.030 m3)
+    runs = [r for r in KNOWN if r.rock is not None and r.valid]
+    for i, run in enumerate(runs):
+        write_known_run(store, run, seed=i + 1, source_dir=str(bags))
+        (bags / f"{run.run_id}.truth.json").write_text(json.dumps({"volume_m3": truth[run.rock]}))
+    label_runs(store, runs)
+    summary = build_context(tmp_path / "truth").section("volume").table("volume_summary").records()
+    assert [(r["rock"], r["true_m3"]) for r in summary] == [("r2", 0.001), ("r1", 0.05)]

@@ -51,9 +51,11 @@ uphill/r1 (15 and 19: mean 17, std 2 sqrt 2), an invalid uphill/r2 run and an un
 
 
 def write_known_run(
-    store: Store, run: KnownRun, *, seed: int, wrench: bool = True, features: bool = True, push: bool = True
+    store: Store, run: KnownRun, *, seed: int, wrench: bool = True, features: bool = True, push: bool = True,
+    source_dir: str = "/data",
 ) -> None:
-    """Commit ``run``: its runs row, a wrench trace peaking at f_max, its obstacles and push event."""
+    """Commit ``run``: its runs row (its bag ``<source_dir>/<run_id>.mcap``), a wrench trace peaking at
+    f_max, its obstacles and push event."""
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, 3.0, 0.01)
     mag = np.interp(t, [0.0, 1.0, 1.5, 2.0, 2.05, 3.0], [0.0, 0.0, run.f_max_n, run.f_max_n, 0.0, 0.0])
@@ -79,7 +81,7 @@ def write_known_run(
         w.append(
             "runs",
             {
-                "source_path": [f"/data/{run.run_id}.mcap"],
+                "source_path": [f"{source_dir}/{run.run_id}.mcap"],
                 "format": ["mcap"],
                 "storage": ["mcap"],
                 "compression": ["none"],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -21,8 +22,10 @@ from workbench.report import (
     campaign_section,
     choose_replays,
     choose_trace_runs,
+    dependency_section,
     find_skipped,
     force_section,
+    format_number,
     merge_skipped,
     quality_section,
     replay_section,
@@ -32,6 +35,7 @@ from workbench.report import (
     volume_section,
     vpp_section,
 )
+from workbench.report.quality import calibration_bins, wilson_interval
 
 
 def f_max_row(run: str, terrain: str | None, rock: str | None, f: float, valid: bool = True) -> dict:
@@ -101,11 +105,28 @@ def test_the_slope_section_keeps_running_means_and_stds_in_row_order_and_skips_n
     assert "over 4 frames of 3 valid runs" in s.caption
 
 
-def test_the_volume_section_orders_rocks_by_their_mean_volume():
-    rows = [target("a", 0, 0.03, "big"), target("b", 0, 0.01, "small"), target("b", 1, 0.02, "small")]
-    s = volume_section(rows, True, "fh")
-    assert [r["rock"] for r in s.table("volume_summary").records()] == ["small", "big"]
-    assert [r["rock"] for r in s.table("volume_running").records()] == ["small", "small", "big"]
+def test_the_volume_section_orders_rocks_by_their_true_volume_never_by_their_estimate():
+    # the estimate of "a" is the largest, its true volume the smallest
+    rows = [target("r1", 0, 0.001, "b"), target("r2", 0, 0.03, "a"), target("r3", 0, 0.01, "c"),
+            target("r3", 1, 0.02, "c")]
+    s = volume_section(rows, True, "fh", {"a": 0.001, "b": 0.002, "c": 0.02})
+    summary = s.table("volume_summary").records()
+    assert [r["rock"] for r in summary] == ["a", "b", "c"]
+    assert [r["true_m3"] for r in summary] == [0.001, 0.002, 0.02]
+    assert [r["rock"] for r in s.table("volume_running").records()] == ["a", "b", "c", "c"]
+    assert "ordered by their true volume" in s.caption
+    assert "log axis" in s.caption
+    partial = volume_section(rows, True, "fh", {"c": 0.02})  # known ones first, then by name
+    assert [r["rock"] for r in partial.table("volume_summary").records()] == ["c", "a", "b"]
+    unknown = volume_section(rows, True, "fh")
+    assert [r["rock"] for r in unknown.table("volume_summary").records()] == ["a", "b", "c"]
+    assert "ordered by name" in unknown.caption
+    assert [r["true_m3"] for r in unknown.table("volume_summary").records()] == [None] * 3
+
+
+def test_a_volume_of_zero_or_less_is_counted_as_not_drawn_on_the_log_axis():
+    rows = [target("r1", 0, 0.0, "a"), target("r1", 1, 0.01, "a")]
+    assert "1 frame(s) with V ≤ 0 cannot be drawn" in volume_section(rows, True, "fh").caption
 
 
 def test_the_perception_sections_say_what_is_missing():
@@ -214,7 +235,7 @@ def test_the_quality_section_recomputes_what_the_fits_evaluation_scores():
     data = matrices(table, fit.features, fit.target)
     stored = {k: evaluate_split(k, data, fit).as_dict() for k in ("run", "random")}
     s = quality_section(FakeModel({"splits": stored}), QualityInputs(fit, table, 6), delta_n=fit.delta_n,
-                        calibration_bins=4)
+                        calibration_bins=4, calibration_min_n=1)
     assert s.missing is None
     for m in s.table("metrics").records():
         assert m["recomputed"] == m["model_file"]  # the same split, fit and metrics: the same numbers
@@ -226,7 +247,8 @@ def test_the_quality_section_recomputes_what_the_fits_evaluation_scores():
     conf = [r for r in s.table("confusion").records() if r["split"] == "run"]
     assert sum(int(r["n"]) for r in conf) == test.size
     cal = [r for r in s.table("calibration").records() if r["split"] == "run"]
-    assert len(cal) == 4
+    assert (cal[0]["bin_lo"], cal[-1]["bin_hi"]) == (0.0, 1.0)
+    assert all(int(r["n"]) >= 1 for r in cal)
     assert sum(int(r["n"]) for r in cal) == test.size
 
 
@@ -240,3 +262,55 @@ def test_the_quality_section_notes_a_split_it_cannot_recompute_and_says_what_is_
     assert quality_section(None, None, delta_n=20.0, calibration_bins=4).missing == NO_MODEL
     assert quality_section(None, None, delta_n=20.0, calibration_bins=4, model_problem="bad").missing == "bad"
     assert "push hash" in str(quality_section(FakeModel({}), None, delta_n=20.0, calibration_bins=4).missing)
+
+
+def test_calibration_bins_merge_sparse_neighbours_until_each_holds_the_minimum():
+    p = np.r_[np.full(30, 0.02), [0.15, 0.25, 0.35, 0.45], np.full(5, 0.55), np.full(40, 0.97)]
+    bins = calibration_bins(p, 10, 10)
+    assert bins[0] == (0.0, pytest.approx(0.1))
+    counts = [int(np.sum((p >= lo) & ((p < hi) | (hi >= 1.0)))) for lo, hi in bins]
+    assert sum(counts) == p.size
+    assert min(counts) >= 10
+    assert bins[-1][1] == 1.0
+    assert all(a[1] == pytest.approx(b[0]) for a, b in itertools.pairwise(bins))  # they tile [0, 1]
+    assert calibration_bins(p[:5], 10, 10) == [(0.0, 1.0)]  # fewer values than the minimum: one bin
+    assert len(calibration_bins(p, 10, 1)) == 7  # every non-empty bin stands (an empty one joins one)
+
+
+def test_the_wilson_interval_holds_the_share_and_stays_in_zero_one():
+    lo, hi = wilson_interval(3, 10)
+    assert lo < 0.3 < hi
+    assert (lo, hi) == pytest.approx((0.1078, 0.6032), abs=1e-4)
+    assert wilson_interval(0, 20)[0] == 0.0
+    assert wilson_interval(20, 20)[1] == 1.0
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_the_quality_sections_calibration_table_has_counts_and_intervals():
+    fit = FitConfig(features=("cx", "cy"), test_size=0.34, seed=3)
+    table = dataset_table(n_runs=12)
+    data = matrices(table, fit.features, fit.target)
+    stored = {k: evaluate_split(k, data, fit).as_dict() for k in ("run", "random")}
+    s = quality_section(FakeModel({"splits": stored}), QualityInputs(fit, table, 12), delta_n=fit.delta_n,
+                        calibration_bins=10, calibration_min_n=5)
+    for split in ("run", "random"):
+        cal = [r for r in s.table("calibration").records() if r["split"] == split]
+        assert all(r["n"] >= 5 for r in cal)
+        for r in cal:
+            assert r["observed_pushable"] == r["n_pushable"] / r["n"]
+            assert r["ci95_lo"] <= r["observed_pushable"] <= r["ci95_hi"]
+    assert "at least 5 frames" in s.caption
+
+
+def test_numbers_in_the_text_are_rounded_for_a_reader():
+    assert [format_number(v) for v in (-16.369393468795522, 1784.3, 0.000226194671, 20.0, 0.2, 3, None,
+                                       math.nan, -0.0)] == ["-16.4", "1784", "0.000226", "20", "0.2", "3",
+                                                            "n/a", "n/a", "0"]
+
+
+def test_the_dependency_caption_rounds_the_intercept():
+    from demolike import _Model
+
+    caption = dependency_section(_Model()).caption  # type: ignore[arg-type]
+    assert "Intercept -16.4 N." in caption
+    assert "16.369" not in caption

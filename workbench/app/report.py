@@ -20,10 +20,12 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 import pyarrow as pa
 
-from workbench.analysis import PushabilityModel, load_model
+from workbench.analysis import PushabilityModel
 from workbench.app import reportdata as data
 from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason
+from workbench.app.model import resolve_model
 from workbench.core import AnalysisError, UsageError, WorkbenchError
+from workbench.core.progress import task
 from workbench.report import (
     ReportContext,
     ReportFiles,
@@ -62,7 +64,9 @@ class ReportConfig:
     """What the report shows. ``run_ids`` / ``where``: the run selection (all runs when both are
     empty; ``where`` is a SQL condition on ``runs r`` joined with ``labels l``). ``max_traces``: cap
     of the force-trace and replay small multiples; ``trace_points``: samples kept per trace;
-    ``delta_n``: the force limit (None: the model's, else 20 N); ``calibration_bins``."""
+    ``delta_n``: the force limit (None: the model's, else 20 N); ``calibration_bins``: equal-width
+    bins of the P(pushable) calibration, neighbours merged until each holds ``calibration_min_n``
+    frames."""
 
     run_ids: tuple[str, ...] = ()
     where: str | None = None
@@ -70,6 +74,7 @@ class ReportConfig:
     trace_points: int = 400
     delta_n: float | None = None
     calibration_bins: int = 10
+    calibration_min_n: int = 20
     title: str = "Pushability campaign report"
 
     def __post_init__(self) -> None:
@@ -79,6 +84,8 @@ class ReportConfig:
             raise UsageError(f"'trace_points' must be at least 10; got {self.trace_points}")
         if self.calibration_bins < 2:
             raise UsageError(f"'calibration_bins' must be at least 2; got {self.calibration_bins}")
+        if self.calibration_min_n < 1:
+            raise UsageError(f"'calibration_min_n' must be at least 1; got {self.calibration_min_n}")
 
 
 @dataclass(frozen=True)
@@ -105,7 +112,7 @@ def make_report(
     store_root: Path,
     out_dir: Path | None = None,
     *,
-    model_path: Path | None = None,
+    model_path: Path | str | None = None,
     fmt: ReportFormat = "both",
     config: ReportConfig | None = None,
     skipped: Sequence[SkippedRun] = (),
@@ -113,7 +120,7 @@ def make_report(
     """Build the report context of the store at ``store_root`` and render it under ``out_dir``.
 
     ``skipped``: runs earlier stages of the caller left out, listed in the report's note with those
-    the report finds itself."""
+    the report finds itself. ``model_path``: see :func:`build_context`."""
     t0 = time.perf_counter()
     ctx = build_context(store_root, model_path=model_path, config=config, skipped=skipped)
     files = render_report(ctx, out_dir or default_report_dir(store_root), fmt)
@@ -154,18 +161,20 @@ class _Env:
 def build_context(
     store_root: Path,
     *,
-    model_path: Path | None = None,
+    model_path: Path | str | None = None,
     config: ReportConfig | None = None,
     skipped: Sequence[SkippedRun] = (),
 ) -> ReportContext:
     """Query the store (and the model file) into a :class:`ReportContext`; ``skipped``: runs
-    earlier stages left out, shown with those the report finds (see the module docstring)."""
+    earlier stages left out, shown with those the report finds (see the module docstring).
+    ``model_path``: a model file, or the id (a unique id prefix) of a model in the store's registry;
+    None: the store's latest model, if it has one (see :func:`workbench.app.model.resolve_model`)."""
     cfg = config or ReportConfig()
     store = Store.open(Path(store_root), readonly=True)
     model, problem = None, None
-    if model_path is not None:
+    if model_path is not None or store.models.latest() is not None:
         try:
-            model = load_model(Path(model_path))
+            model, model_path = resolve_model(store.root, model_path)
         except AnalysisError as err:
             problem = f"the model file could not be used: {err}"
     delta = cfg.delta_n if cfg.delta_n is not None else (model.delta_n if model else 20.0)
@@ -176,7 +185,7 @@ def build_context(
         env = _Env(con, store, tuple(run_ids), model, problem, cfg, delta,
                    data.push_hash(con, model), data.features_hash(con, model))
         n_runs, n_frames = data.run_totals(con)
-        sections = tuple(_safe(key, builder, env) for key, builder in _BUILDERS.items())
+        sections = _sections(env)
         stages = data.stage_outputs(con, store, model, env.push_hash, env.features_hash)
         found = find_skipped(env.run_ids, stages)
     finally:
@@ -213,6 +222,18 @@ def build_context(
         prov,
         merge_skipped(given, env.skipped, found),
     )
+
+
+def _sections(env: _Env) -> tuple[Section, ...]:
+    """Every section of the report, in order (the progress listener hears each as it is built)."""
+    built = []
+    with task("report", len(_BUILDERS)) as advance:
+        for key, builder in _BUILDERS.items():
+            t0 = time.perf_counter()
+            section = _safe(key, builder, env)
+            built.append(section)
+            advance(f"{section.number}. {section.title} ({time.perf_counter() - t0:.1f} s)")
+    return tuple(built)
 
 
 def _safe(key: str, builder: Callable[[_Env], Section], env: _Env) -> Section:
@@ -258,7 +279,9 @@ def _slope(env: _Env) -> Section:
 
 
 def _volume(env: _Env) -> Section:
-    return volume_section(*_perception(env, "volume_m3", "rock"), env.features_hash)
+    targets, labelled = _perception(env, "volume_m3", "rock")
+    truth = data.rock_true_volumes(env.con) if targets else {}
+    return volume_section(targets, labelled, env.features_hash, truth)
 
 
 def _traces(env: _Env) -> Section:
@@ -289,7 +312,7 @@ def _run_trace(
 def _quality(env: _Env) -> Section:
     inputs = data.quality_inputs(env.store, env.model, env.run_ids) if env.model is not None else None
     return quality_section(env.model, inputs, delta_n=env.delta_n, calibration_bins=env.cfg.calibration_bins,
-                           model_problem=env.model_problem)
+                           calibration_min_n=env.cfg.calibration_min_n, model_problem=env.model_problem)
 
 
 def _vpp(env: _Env) -> Section:

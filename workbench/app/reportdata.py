@@ -30,6 +30,7 @@ __all__ = [
     "quality_inputs",
     "replay_rows",
     "replay_samples",
+    "rock_true_volumes",
     "rows",
     "run_f_max",
     "run_frames",
@@ -151,11 +152,13 @@ def campaign_rows(con: duckdb.DuckDBPyConnection) -> tuple[Rows, Rows, Rows, Row
 
 def run_f_max(con: duckdb.DuckDBPyConnection, push: str | None) -> Rows:
     """Each selected run's f_max (max over its push events under ``push`` inside the labelled
-    window) and labels: ``run_id``, ``terrain``, ``rock``, ``valid``, ``f_max_n``."""
+    window), bag name and labels: ``run_id``, ``name``, ``terrain``, ``rock``, ``valid``,
+    ``outcome``, ``f_max_n``."""
     if push is None:
         return []
-    return rows(con, f"""SELECT e.run_id, l.terrain, l.rock, coalesce(l.valid, true) AS valid,
-        max(e.f_max_n) AS f_max_n FROM push_events e LEFT JOIN labels l USING (run_id)
+    return rows(con, f"""SELECT e.run_id, n.name, l.terrain, l.rock, coalesce(l.valid, true) AS valid,
+        l.outcome, max(e.f_max_n) AS f_max_n FROM push_events e LEFT JOIN labels l USING (run_id)
+        LEFT JOIN {RUN_NAMES_VIEW} n USING (run_id)
         WHERE e.{SEL} AND e.config_hash = {sql_string(push)}
           AND (l.window_start_ns IS NULL OR e.peak_ns >= l.window_start_ns)
           AND (l.window_end_ns IS NULL OR e.peak_ns <= l.window_end_ns)
@@ -183,6 +186,29 @@ def target_rows(con: duckdb.DuckDBPyConnection, features: str, column: str, key:
         FROM t JOIN labels l USING (run_id) JOIN runs r USING (run_id)
         WHERE t.k = 1 AND l.valid AND l.{key} IS NOT NULL
         ORDER BY l.{key}, r.start_ns, t.run_id, t.topic, t.frame_index""")
+
+
+def rock_true_volumes(con: duckdb.DuckDBPyConnection) -> dict[str, float]:
+    """Rock label -> its true volume (m³, the median over its runs) from the simulator's truth
+    sidecars (``<name>.truth.json`` beside each bag) of the valid selected runs with a rock label;
+    rocks without any readable sidecar are left out (field data has none)."""
+    import json
+    from pathlib import Path
+
+    from workbench.sim import truth_path
+
+    found: dict[str, list[float]] = {}
+    for r in rows(con, f"""SELECT r.source_path, l.rock FROM runs r JOIN labels l USING (run_id)
+            WHERE r.{SEL} AND l.valid AND l.rock IS NOT NULL ORDER BY r.run_id"""):
+        source = Path(str(r["source_path"]))
+        try:
+            truth = json.loads(truth_path(source.parent, source.name.split(".")[0]).read_text("utf-8"))
+            volume = float(truth["volume_m3"])
+        except (OSError, ValueError, TypeError, KeyError):
+            continue
+        if np.isfinite(volume) and volume > 0:
+            found.setdefault(str(r["rock"]), []).append(volume)
+    return {rock: float(np.median(v)) for rock, v in found.items()}
 
 
 def vpp_rows(con: duckdb.DuckDBPyConnection, features: str) -> Rows:

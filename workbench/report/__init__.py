@@ -11,7 +11,7 @@ and writes ``report.html`` (self-contained, inline SVG), ``report.pdf`` (vector,
     files = render_report(context, Path("reports/demo"), "both")
 """
 
-from workbench.report.context import SECTION_TITLES, Cell, DataTable, ReportContext, Section
+from workbench.report.context import SECTION_TITLES, Cell, DataTable, ReportContext, Section, format_number
 from workbench.report.figures import ReportFigure, section_figures
 from workbench.report.quality import QualityInputs, quality_section
 from workbench.report.render import FORMATS, ReportFiles, ReportFormat, render_report
@@ -71,6 +71,7 @@ __all__ = [
     "failed_section",
     "find_skipped",
     "force_section",
+    "format_number",
     "merge_skipped",
     "quality_section",
     "render_report",

@@ -16,7 +16,7 @@ from typing import Final
 
 from workbench.core.errors import ReportError
 
-__all__ = ["SECTION_TITLES", "Cell", "DataTable", "ReportContext", "Section"]
+__all__ = ["SECTION_TITLES", "Cell", "DataTable", "ReportContext", "Section", "format_number"]
 
 Cell = str | int | float | bool | None
 """One value of a :class:`DataTable`."""
@@ -33,6 +33,25 @@ SECTION_TITLES: Final[Mapping[str, str]] = {
     "replay": "Replay",
 }
 """Section keys in report order and their headings."""
+
+
+def format_number(value: object, digits: int = 3) -> str:
+    """``value`` as a reader wants it in a sentence: ``digits`` significant digits (-16.369393 ->
+    ``-16.4``), whole numbers from ``10**(digits - 1)`` up (1784.3 -> ``1784``), ints as they are,
+    ``n/a`` for None, NaN and infinities; anything else as ``str``."""
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    if not math.isfinite(value):
+        return "n/a"
+    if value == 0:
+        return "0"
+    if abs(value) >= 10 ** (digits - 1):
+        return f"{value:.0f}"
+    return f"{value:.{digits}g}"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
-from workbench.report.context import DataTable, Section
+from workbench.report.context import DataTable, Section, format_number
 from workbench.report.style import NEGATIVE, POSITIVE, colour, report_style
 
 if TYPE_CHECKING:
@@ -71,27 +71,28 @@ def _grouped_bars(
     inner: str,
     value: str,
     err: str | None,
-    count: str | None,
+    note: Callable[[Mapping[str, Any]], str] | None,
     ylabel: str,
 ) -> None:
-    """Bars of ``value`` per ``outer`` group (x positions), one bar per ``inner`` value (colours)."""
+    """Bars of ``value`` per ``outer`` group (x positions), one bar per ``inner`` value (colours);
+    ``note``: the text written above each bar (its counts). The legend goes outside the axes."""
     outers = [g[0] for g in _groups(table, outer)]
     inners = [g[0] for g in _groups(table, inner)]
     width = 0.8 / max(len(inners), 1)
     recs = {(r[outer], r[inner]): r for r in table.records()}
+    tops = [0.0]
     for j, inn in enumerate(inners):
-        xs, ys, es, ns = [], [], [], []
+        xs, ys, es, notes = [], [], [], []
         for i, out in enumerate(outers):
             rec = recs.get((out, inn))
             if rec is None:
                 continue
             xs.append(i - 0.4 + width * (j + 0.5))
-            v = rec[value]
-            ys.append(_f(v))
-            e = rec[err] if err else None
-            es.append(_f(e) if math.isfinite(_f(e)) else 0.0)
-            ns.append(rec[count] if count else None)
-        bars = ax.bar(
+            ys.append(_f(rec[value]))
+            e = _f(rec[err]) if err else math.nan
+            es.append(e if math.isfinite(e) else 0.0)
+            notes.append(note(rec) if note else "")
+        ax.bar(
             xs,
             ys,
             width=width * 0.95,
@@ -101,23 +102,18 @@ def _grouped_bars(
             capsize=3,
             error_kw={"elinewidth": 1.0},
         )
-        if count:
-            for bar, n in zip(bars, ns, strict=True):
-                ax.annotate(
-                    f"n={n}",
-                    (bar.get_x() + bar.get_width() / 2, 0),
-                    xytext=(0, 2),
-                    textcoords="offset points",
-                    ha="center",
-                    va="bottom",
-                    fontsize=7,
-                    rotation=90,
-                    color="white" if bar.get_height() > 0 else "black",
-                )
+        for x, y, e, text in zip(xs, ys, es, notes, strict=True):
+            top = (y if math.isfinite(y) else 0.0) + e
+            tops.append(top)
+            if text:
+                ax.annotate(text, (x, top), xytext=(0, 3), textcoords="offset points", ha="center",
+                            va="bottom", fontsize=7, rotation=90)
+    if note:  # room above the tallest bar for its rotated note
+        ax.set_ylim(0.0, max(tops) * 1.3 or 1.0)
     ax.set_xticks(range(len(outers)), [_label(o) for o in outers])
     ax.set_ylabel(ylabel)
     if len(inners) > 1 or inners != [None]:
-        ax.legend(title=inner, ncols=min(len(inners), 4), loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        ax.legend(title=inner, loc="upper left", bbox_to_anchor=(1.0, 1.0))
 
 
 def _campaign(section: Section) -> list[ReportFigure]:
@@ -128,24 +124,33 @@ def _campaign(section: Section) -> list[ReportFigure]:
     ax1.set_xlabel("terrain (label)")
     ax1.set_title("Runs by terrain and rock")
     cov = section.table("label_coverage")
-    ax2.bar(
-        [str(s) for s in cov.column("status")],
-        cov.floats("n_runs"),
-        color=[colour(i) for i in range(cov.n_rows)],
-    )
-    ax2.set_ylabel("runs (count)")
-    ax2.set_xlabel("label status")
+    statuses = [str(s) for s in cov.column("status")]
+    counts = cov.floats("n_runs")
+    y = np.arange(len(statuses))[::-1]
+    ax2.barh(y, counts, color=[colour(i) for i in range(cov.n_rows)])
+    for yy, n in zip(y, counts, strict=True):
+        ax2.annotate(f"{n:.0f}", (n, yy), xytext=(3, 0), textcoords="offset points", va="center", fontsize=8)
+    ax2.set_yticks(y, statuses)
+    ax2.set_xlim(0.0, 1.2 * max(counts, default=0.0) or 1.0)
+    ax2.xaxis.set_major_locator(_max_ticks(4))
+    ax2.set_xlabel("runs (count)")
+    ax2.set_ylabel("label status")
     ax2.set_title("Label coverage")
     return [ReportFigure("campaign_runs", "Runs by terrain and rock, and label coverage", fig)]
 
 
+def _force_note(rec: Mapping[str, Any]) -> str:
+    held = rec.get("n_held")
+    n = f"n={rec['n_runs']}"
+    return f"{n}, {held} held" if isinstance(held, int) and held else n
+
+
 def _force(section: Section) -> list[ReportFigure]:
-    fig = _new(9.0, 4.2)
+    fig = _new(9.0, 4.4)
     ax = fig.subplots()
     t = section.table("force_by_terrain_rock")
-    _grouped_bars(
-        ax, t, "terrain", "rock", "mean_f_max_n", "std_f_max_n", "n_runs", "peak push force f_max (N)"
-    )
+    _grouped_bars(ax, t, "terrain", "rock", "mean_f_max_n", "std_f_max_n", _force_note,
+                  "peak push force f_max (N)")
     delta = section.facts.get("delta_n")
     if isinstance(delta, int | float):
         ax.axhline(
@@ -153,10 +158,17 @@ def _force(section: Section) -> list[ReportFigure]:
             color="black",
             linestyle="--",
             linewidth=1.2,
-            label=f"force limit δ = {float(delta):g} N",
+            label=f"force limit δ = {format_number(float(delta))} N\n(the arm's cap on the\n"
+            "push-direction force)",
         )
         handles, labels = ax.get_legend_handles_labels()
         ax.legend(handles, labels, title="rock", loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        fig.supxlabel(
+            "f_max is the peak |F| of the whole tared force: its push-direction part is capped at δ, the "
+            "sideways and vertical force\nthe tool holds against the rock are not, so a push stopped "
+            "at the limit reads above δ. Held: runs whose rock did not move.",
+            fontsize=8, color="#333333",
+        )
     ax.set_xlabel("terrain (label)")
     ax.set_title("Mean ± std of run f_max by terrain and rock")
     return [ReportFigure("force_by_terrain_rock", "Peak push force by terrain and rock", fig)]
@@ -230,27 +242,47 @@ def _running(
     expected: tuple[float, str] | None,
     name: str,
     title: str,
+    truth: Mapping[Any, float] | None = None,
+    log: bool = False,
 ) -> list[ReportFigure]:
+    """Running mean ± std per group; ``truth``: group -> its true value (a dashed line in the group's
+    colour); ``log``: a log value axis (values ≤ 0 are not drawn, the band stops at the axis)."""
     t = section.table(table)
     groups = list(order) if order is not None else [g[0] for g in _groups(t, key)]
     fig = _new(9.0, 4.2)
     ax = fig.subplots()
     recs = t.records()
+    positive = [v for v in (_f(r[value]) for r in recs) if v > 0]
+    positive += [v for v in (truth or {}).values() if v > 0]
+    floor = min(positive) / 1.5 if log and positive else None
     for i, g in enumerate(groups):
         rows = [r for r in recs if r[key] == g]
         if not rows:
             continue
         k = np.array([_f(r["k"]) for r in rows])
         m = np.array([_f(r[mean]) for r in rows])
-        s = np.array([_f(r[std]) for r in rows])
+        s = np.nan_to_num(np.array([_f(r[std]) for r in rows]))
         v = np.array([_f(r[value]) for r in rows])
+        lo = m - s
+        if floor is not None:
+            v = np.where(v > 0, v, np.nan)
+            m = np.where(m > 0, m, np.nan)
+            lo = np.where(lo > floor, lo, floor)
+        true = (truth or {}).get(g)
+        label = f"{_label(g)} ({len(rows)} frames"
+        label += f"; true {format_number(true, 2)} m³)" if true is not None else ")"
         ax.plot(k, v, ".", color=colour(i), alpha=0.25, markersize=3)
-        ax.plot(k, m, color=colour(i), label=f"{_label(g)} (n={len(rows)} frames)")
-        ax.fill_between(
-            k, m - np.nan_to_num(s), m + np.nan_to_num(s), color=colour(i), alpha=0.2, linewidth=0
-        )
+        ax.plot(k, m, color=colour(i), label=label)
+        ax.fill_between(k, lo, m + s, color=colour(i), alpha=0.2, linewidth=0)
+        if true is not None:
+            ax.axhline(true, color=colour(i), linestyle="--", linewidth=1.2)
+    if truth:
+        ax.plot([], [], color="black", linestyle="--", linewidth=1.2, label="true volume (dashed)")
     if expected is not None:
         ax.axhline(expected[0], color="black", linestyle="--", linewidth=1.0, label=expected[1])
+    if floor is not None:
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=floor)
     ax.set_xlabel("frame number within the group (frames in run order)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -276,6 +308,9 @@ def _slope(section: Section) -> list[ReportFigure]:
 
 def _volume(section: Section) -> list[ReportFigure]:
     summary = section.table("volume_summary")
+    truth: dict[Any, float] = {}
+    if "true_m3" in summary.columns:
+        truth = {r["rock"]: _f(r["true_m3"]) for r in summary.records() if math.isfinite(_f(r["true_m3"]))}
     return _running(
         section,
         "volume_running",
@@ -283,11 +318,13 @@ def _volume(section: Section) -> list[ReportFigure]:
         "volume_m3",
         "running_mean_m3",
         "running_std_m3",
-        "estimated volume V (m³)",
+        "estimated volume V (m³, log scale)",
         summary.column("rock"),
         None,
         "volume_by_rock",
-        "Running mean ± std of V by rock",
+        "Running mean ± std of V by rock" + (", rocks by true volume" if truth else ""),
+        truth,
+        log=True,
     )
 
 
@@ -334,6 +371,7 @@ def _quality(section: Section) -> list[ReportFigure]:
     cal = section.table("calibration").records()
     splits = [str(g[0]) for g in _groups(section.table("predictions"), "split")]
     delta = _f(section.facts.get("delta_n") or 20.0)
+    d = format_number(delta)
     for split in splits:
         rows = [r for r in pred if r["split"] == split]
         y = np.array([_f(r["f_max_n"]) for r in rows])
@@ -341,7 +379,11 @@ def _quality(section: Section) -> list[ReportFigure]:
         s = np.array([_f(r["f_std_n"]) for r in rows])
         held = np.array([bool(r.get("held")) for r in rows], dtype=bool)
         fig = _new(9.0, 7.0)
-        (a1, a2), (a3, a4) = fig.subplots(2, 2)
+        grid = fig.add_gridspec(2, 2)
+        a1, a2, a3 = (fig.add_subplot(grid[i, j]) for i, j in ((0, 0), (0, 1), (1, 0)))
+        cal_grid = grid[1, 1].subgridspec(2, 1, height_ratios=(3.0, 1.2))
+        a4 = fig.add_subplot(cal_grid[0])
+        a5 = fig.add_subplot(cal_grid[1], sharex=a4)
         # rocks that held: the actual value is a lower bound and the prediction (the force the push
         # needs) can be far above it; the axis stops at twice the largest actual or delta
         top = 2.0 * float(np.nanmax(np.r_[y, delta]))
@@ -366,20 +408,18 @@ def _quality(section: Section) -> list[ReportFigure]:
         a1.plot([lo, top], [lo, top], color="black", linewidth=0.8, label="y = x")
         a1.set_ylim(lo - 1.0, top * 1.03)
         a1.axvline(delta, color="black", linestyle="--", linewidth=0.8)
-        a1.axhline(delta, color="black", linestyle="--", linewidth=0.8, label=f"δ = {delta:g} N")
+        a1.axhline(delta, color="black", linestyle="--", linewidth=0.8, label=f"force limit δ = {d} N")
         a1.set_xlabel("actual f_max (N)")
         a1.set_ylabel("predicted f_max (N)")
         a1.set_title("Predicted vs actual")
-        a1.legend(fontsize=7, loc="upper left")
         resid = np.where(held, np.maximum(y - m, 0.0), y - m)
-        a2.scatter(np.minimum(m[ex], top), resid[ex], s=8, color=colour(2), label="moved")
+        a2.scatter(np.minimum(m[ex], top), resid[ex], s=8, color=colour(0))
         if held.any():
             a2.scatter(np.minimum(m[held], top), resid[held], s=14, marker="^", facecolors="none",
-                       edgecolors=colour(1), linewidths=0.8, label="held (shortfall below the bound)")
-            a2.legend(fontsize=7)
+                       edgecolors=colour(1), linewidths=0.8)
         a2.axhline(0.0, color="black", linewidth=0.8)
         a2.set_xlabel("predicted f_max (N)")
-        a2.set_ylabel("residual actual − predicted (N)")
+        a2.set_ylabel("residual actual − predicted (N)\n(held: shortfall below the bound)")
         a2.set_title("Residuals")
         labels = ("pushable", "not_pushable")
         mat = np.zeros((2, 2))
@@ -402,46 +442,76 @@ def _quality(section: Section) -> list[ReportFigure]:
         a3.set_xticks([0, 1], ["pushable", "not pushable"])
         a3.set_yticks([0, 1], ["pushable", "not pushable"])
         a3.set_xlabel("predicted (frames)")
-        a3.set_ylabel(f"actual: moved, f_max ≤ {delta:g} N (frames)")
+        a3.set_ylabel(f"actual: moved, f_max ≤ {d} N (frames)")
         a3.set_title("Confusion matrix at δ")
-        crow = [r for r in cal if r["split"] == split and r["n"]]
-        a4.plot([0, 1], [0, 1], color="black", linewidth=0.8, label="perfect calibration")
-        a4.plot(
-            [r["mean_p"] for r in crow],
-            [r["observed_pushable"] for r in crow],
-            "o-",
-            color=colour(5),
-            label="binned frames",
-        )
-        a4.set_xlim(0, 1)
-        a4.set_ylim(0, 1)
-        a4.set_xlabel("predicted P(pushable) (probability)")
-        a4.set_ylabel("observed share pushable (fraction)")
-        a4.set_title("P(pushable) calibration")
-        a4.legend(fontsize=7)
+        _calibration(a4, a5, [r for r in cal if r["split"] == split])
+        handles, names = a1.get_legend_handles_labels()
+        more, more_names = a4.get_legend_handles_labels()
+        fig.legend([*handles, *more], [*names, *more_names], loc="outside lower center", ncols=2,
+                   fontsize=8)
         fig.suptitle(f"Model quality on the {split} split's test side ({len(rows)} frames)")
         out.append(ReportFigure(f"quality_{split}", f"Model quality, {split} split", fig))
     return out
 
 
+def _calibration(ax: Axes, hist: Axes, rows: Sequence[Mapping[str, Any]]) -> None:
+    """The calibration curve (observed share per bin ± its 95 % interval) on ``ax`` and the frames
+    per bin on ``hist`` under it."""
+    full = [r for r in rows if r["n"]]
+    ax.plot([0, 1], [0, 1], color="black", linewidth=0.8, label="perfect calibration")
+    x = np.array([_f(r["mean_p"]) for r in full])
+    obs = np.array([_f(r["observed_pushable"]) for r in full])
+    if full and "ci95_lo" in full[0]:
+        ci = np.array([[_f(r["ci95_lo"]) for r in full], [_f(r["ci95_hi"]) for r in full]])
+        err = np.clip(np.abs(ci - obs), 0.0, None)
+    else:
+        err = None
+    ax.errorbar(x, obs, yerr=err, fmt="o-", color=colour(5), markersize=4, capsize=2, elinewidth=0.8,
+                label="observed share pushable per bin ± 95 %")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(-0.02, 1.02)
+    ax.tick_params(labelbottom=False)
+    ax.set_ylabel("observed share\npushable (fraction)")
+    ax.set_title("P(pushable) calibration")
+    lo = np.array([_f(r["bin_lo"]) for r in rows])
+    hi = np.array([_f(r["bin_hi"]) for r in rows])
+    n = np.array([_f(r["n"]) for r in rows])
+    hist.bar(lo, n, width=hi - lo, align="edge", color=colour(5), alpha=0.45, edgecolor="white")
+    for a, b, k in zip(lo, hi, n, strict=True):
+        hist.annotate(f"{k:.0f}", ((a + b) / 2, k), xytext=(0, 1), textcoords="offset points", ha="center",
+                      va="bottom", fontsize=7)
+    hist.set_ylim(0, 1.45 * max(n.max(initial=0.0), 1.0))
+    hist.yaxis.set_major_locator(_max_ticks(3))
+    hist.set_xlabel("predicted P(pushable) (probability)")
+    hist.set_ylabel("frames")
+
+
+def _max_ticks(n: int) -> Any:
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(n, integer=True)
+
+
 def _vpp(section: Section) -> list[ReportFigure]:
     counts = section.table("vpp_counts")
-    fig = _new(9.0, 4.0)
-    ax1, ax2 = fig.subplots(1, 2, width_ratios=(2.0, 1.0))
     groups = [
-        f"{_label(t)}\n{_label(r)}"
+        f"{_label(t)} · {_label(r)}"
         for t, r in zip(counts.column("terrain"), counts.column("rock"), strict=True)
     ]
-    bottom = np.zeros(len(groups))
+    fig = _new(9.0, max(4.0, 0.2 * len(groups) + 1.6))
+    ax1, ax2 = fig.subplots(1, 2, width_ratios=(2.0, 1.0))
+    y = np.arange(len(groups))[::-1]
+    left = np.zeros(len(groups))
     for i, cls in enumerate(("S", "P", "O")):
         vals = np.array(counts.floats(cls))
-        ax1.bar(range(len(groups)), vals, bottom=bottom, color=colour(i), label=cls)
-        bottom += vals
-    ax1.set_xticks(range(len(groups)), groups, fontsize=7)
-    ax1.set_xlabel("terrain / rock (labels)")
-    ax1.set_ylabel("target-obstacle frames (count)")
+        ax1.barh(y, vals, left=left, color=colour(i), label=cls)
+        left += vals
+    ax1.set_yticks(y, groups, fontsize=8)
+    ax1.set_ylim(-0.6, len(groups) - 0.4)
+    ax1.set_ylabel("terrain · rock (labels)")
+    ax1.set_xlabel("target-obstacle frames (count)")
     ax1.set_title("VPP class counts")
-    ax1.legend(title="VPP class")
+    ax1.legend(title="VPP class", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     agree = section.table("vpp_agreement").records()
     classes = ("S", "P", "O")
     decisions = ("pushable", "not_pushable")
@@ -487,7 +557,7 @@ def _replay(section: Section) -> list[ReportFigure]:
         ax.set_xlabel("time (s)")
         ax.set_ylabel("push force (N)")
     if runs:
-        axes[0].legend(fontsize=7)
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=2)
     for ax in axes[len(runs) :]:
         ax.set_axis_off()
     fig.suptitle("Replay: logged vs simulated push-axis force")

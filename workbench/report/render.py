@@ -3,7 +3,8 @@
 Layout of ``out``::
 
     report.html            figures inline as SVG, no external URL
-    report.pdf             one page per figure or missing section (vector), numbered
+    report.pdf             vector, numbered A4-landscape pages: a cover, each section's text (more
+                           pages when it runs long) and each figure below its section's heading
     figures/<name>.svg     every figure, also as .png
     data/<section>__<table>.csv   the numbers behind every figure and table
     data/skipped_runs.csv  the runs a stage left out because it failed on them (when there are any)
@@ -14,20 +15,25 @@ from __future__ import annotations
 import io
 import math
 import re
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Final, Literal
 
 from workbench.core.errors import ReportError
-from workbench.report.context import DataTable, ReportContext, Section
+from workbench.core.progress import task
+from workbench.report.context import DataTable, ReportContext, Section, format_number
 from workbench.report.figures import ReportFigure, section_figures
 from workbench.report.style import report_style
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
+    from matplotlib.transforms import Bbox
 
-__all__ = ["FORMATS", "ReportFiles", "ReportFormat", "render_report"]
+__all__ = [
+    "FIGURE_ROOM_IN", "FORMATS", "PAGE_IN", "ReportFiles", "ReportFormat", "render_report", "write_png",
+]
 
 ReportFormat = Literal["html", "pdf", "both"]
 FORMATS: Final[tuple[str, ...]] = ("html", "pdf", "both")
@@ -65,6 +71,12 @@ def _svg_text(fig: ReportFigure) -> str:
     return re.sub(r'<svg([^>]*?)\swidth="[^"]*"\sheight="[^"]*"', r'<svg\1 class="figure"', svg, count=1)
 
 
+def write_png(figure: Figure, path: Path) -> None:
+    """``figure`` as the report's PNG file (the report style's resolution, no timestamp)."""
+    with report_style():
+        figure.savefig(path, format="png", metadata={"Software": "workbench report"})
+
+
 def _cell_html(v: object) -> str:
     from html import escape
 
@@ -90,7 +102,8 @@ def _table_html(table: DataTable, csv_name: str) -> str:
     )
     return (
         f"<details><summary>Table {escape(table.name)} ({table.n_rows} rows; data/{escape(csv_name)})"
-        f"</summary><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>{more}</details>"
+        f'</summary><div class="scroll"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+        f"</div>{more}</details>"
     )
 
 
@@ -108,7 +121,7 @@ figure { margin: 1rem 0; } svg.figure { width: 100%; height: auto; display: bloc
 figcaption { font-size: .9rem; color: #444; }
 table { border-collapse: collapse; font-size: .85rem; margin: .5rem 0; }
 th, td { border: 1px solid #ddd; padding: 2px 6px; text-align: right; } th { background: #f3f3f3; }
-nav ol { columns: 2; } .meta { color: #555; font-size: .9rem; }
+nav ol { columns: 2; } .meta { color: #555; font-size: .9rem; } .scroll { overflow-x: auto; }
 </style></head>
 <body>
 <h1>{{ ctx.title }}</h1>
@@ -157,23 +170,54 @@ def _csv_name(section: Section, table: DataTable) -> str:
     return f"{section.key}__{table.name}.csv"
 
 
-def _text_page(title: str, lines: Sequence[str]) -> Figure:
+PAGE_IN: Final = (11.69, 8.27)
+"""The size of every PDF page (inches): A4 landscape."""
+_MARGIN_IN: Final = 0.4
+_HEADER_IN: Final = 0.45  # the band above a figure that holds its section heading
+_LINE_IN: Final = 0.19  # text pages: one line of 10 pt text
+_GAP_IN: Final = 0.07  # ... and the gap after a paragraph
+_WRAP: Final = 140  # characters per line on a text page
+_MAX_ENLARGE: Final = 1.25  # a small figure grows on its page (its text does not), up to this much
+FIGURE_ROOM_IN: Final = (PAGE_IN[0] - 2 * _MARGIN_IN, PAGE_IN[1] - 2 * _MARGIN_IN - _HEADER_IN)
+"""The room a figure has on its PDF page (inches); a larger one is shrunk, which crowds its text."""
+
+
+def _text_pages(title: str, lines: Sequence[str]) -> list[tuple[str, list[list[str]]]]:
+    """``lines`` wrapped and cut into pages of :data:`PAGE_IN`: ``(page title, paragraphs)`` each;
+    the pages after the first are titled ``(continued)``; nothing is cut off."""
     import textwrap
 
+    room = PAGE_IN[1] - 2 * _MARGIN_IN - 0.5  # below the title
+    pages: list[tuple[str, list[list[str]]]] = [(title, [])]
+    used = 0.0
+    for line in lines:
+        parts = textwrap.wrap(line, _WRAP, subsequent_indent="   " if line.startswith("   ") else "") or [""]
+        while parts:
+            fit = max(int((room - used - _GAP_IN) // _LINE_IN), 0)
+            if fit == 0 or (fit < len(parts) and fit < 3 and pages[-1][1]):
+                pages.append((f"{title} (continued)", []))
+                used = 0.0
+                continue
+            chunk, parts = parts[:fit], parts[fit:]
+            pages[-1][1].append(chunk)
+            used += len(chunk) * _LINE_IN + _GAP_IN
+    return pages
+
+
+def _text_page(title: str, paragraphs: Sequence[Sequence[str]]) -> _Page:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8.27, 11.69))
-    y = 0.94
-    fig.text(0.08, y, title, fontsize=16, weight="bold", va="top")
-    y -= 0.05
-    for line in lines:
-        for part in textwrap.wrap(line, 95) or [""]:
-            fig.text(0.08, y, part, fontsize=10, va="top")
-            y -= 0.022
-        y -= 0.01
-        if y < 0.06:
-            break
-    return fig
+    fig = Figure(figsize=PAGE_IN)
+    inch = fig.dpi_scale_trans
+    x, y = _MARGIN_IN + 0.2, PAGE_IN[1] - _MARGIN_IN
+    fig.text(x, y, title, fontsize=16, weight="bold", va="top", transform=inch)
+    y -= 0.5
+    for para in paragraphs:
+        for part in para:
+            fig.text(x, y, part, fontsize=10, va="top", transform=inch)
+            y -= _LINE_IN
+        y -= _GAP_IN
+    return _Page(fig)
 
 
 def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both") -> ReportFiles:
@@ -196,8 +240,10 @@ def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both")
         path = data_dir / "skipped_runs.csv"
         path.write_text(ctx.skipped_table().to_csv(), encoding="utf-8")
         data_files.append(path)
-    with report_style():
+    n_steps = len(ctx.sections) + (fmt in ("html", "both")) + (fmt in ("pdf", "both"))
+    with report_style(), task("render", n_steps) as advance:
         for section in ctx.sections:
+            t0 = time.perf_counter()
             tables_html = []
             for table in section.tables:
                 path = data_dir / _csv_name(section, table)
@@ -220,13 +266,23 @@ def render_report(ctx: ReportContext, out_dir: Path, fmt: ReportFormat = "both")
                 png = fig_dir / f"{fig.name}.png"
                 text = _svg_text(fig)
                 svg.write_text(text, encoding="utf-8")
-                fig.figure.savefig(png, format="png", metadata={"Software": "workbench report"})
+                write_png(fig.figure, png)
                 fig_files += [svg, png]
                 html_figs.append(_HtmlFigure(fig.name, fig.title, number, text))
                 pdf_pages.append((section, fig))
             html_sections.append(_HtmlSection(section, tuple(html_figs), tuple(tables_html)))
-        html_path = _write_html(ctx, html_sections, out_dir) if fmt in ("html", "both") else None
-        pdf_path, n_pages = _write_pdf(ctx, pdf_pages, out_dir) if fmt in ("pdf", "both") else (None, 0)
+            advance(f"{section.number}. {section.title}: {len(figures)} figure(s) "
+                    f"({time.perf_counter() - t0:.1f} s)")
+        html_path = pdf_path = None
+        n_pages = 0
+        if fmt in ("html", "both"):
+            t0 = time.perf_counter()
+            html_path = _write_html(ctx, html_sections, out_dir)
+            advance(f"{html_path.name} ({time.perf_counter() - t0:.1f} s)")
+        if fmt in ("pdf", "both"):
+            t0 = time.perf_counter()
+            pdf_path, n_pages = _write_pdf(ctx, pdf_pages, out_dir)
+            advance(f"{pdf_path.name}: {n_pages} pages ({time.perf_counter() - t0:.1f} s)")
     return ReportFiles(out_dir, html_path, pdf_path, tuple(fig_files), tuple(data_files), n_pages)
 
 
@@ -241,15 +297,18 @@ def _write_html(ctx: ReportContext, sections: list[_HtmlSection], out_dir: Path)
 
 
 def _write_pdf(
-    ctx: ReportContext, pages: list[tuple[Section, ReportFigure | None]], out_dir: Path
+    ctx: ReportContext, figure_pages: list[tuple[Section, ReportFigure | None]], out_dir: Path
 ) -> tuple[Path, int]:
+    """One page of :data:`PAGE_IN` per cover, section text (more when it runs long) and figure."""
+    import functools
+
     from matplotlib.backends.backend_pdf import PdfPages
 
     path = out_dir / "report.pdf"
     cover = [
         f"Store: {ctx.store_name}",
         f"Selection: {ctx.selection}",
-        f"{ctx.n_runs} runs, {ctx.n_frames} frames; force limit delta = {ctx.delta_n:g} N",
+        f"{ctx.n_runs} runs, {ctx.n_frames} frames; force limit delta = {format_number(ctx.delta_n)} N",
         f"Generated: {ctx.generated}",
     ]
     cover += [f"{k}: {v}" for k, v in ctx.provenance.items()]
@@ -261,43 +320,92 @@ def _write_pdf(
     cover += [""] + [
         f"{s.number}. {s.title}" + (f" - {s.missing}" if s.missing else "") for s in ctx.sections
     ]
-    n = 0
+    makers: list[Callable[[], _Page]] = [
+        functools.partial(_text_page, title, paras) for title, paras in _text_pages(ctx.title, cover)
+    ]
+    for section, fig in figure_pages:
+        heading = f"{section.number}. {section.title}"
+        if fig is None:
+            makers += [functools.partial(_text_page, title, paras)
+                       for title, paras in _text_pages(heading, _section_lines(section))]
+        else:
+            makers.append(functools.partial(_figure_page, fig.figure, heading))
     with PdfPages(path, metadata={"Title": ctx.title, "Creator": "workbench report"}) as pdf:
-        total = 1 + len(pages)
+        for n, make in enumerate(makers, start=1):
+            page = make()
+            x0, y0 = page.origin_in
+            mark = page.figure.text(*_fraction(page.figure, x0 + PAGE_IN[0] / 2, y0 + 0.15),
+                                    f"page {n} of {len(makers)}", ha="center", va="bottom", fontsize=8,
+                                    color="#444444")
+            try:
+                pdf.savefig(page.figure, bbox_inches=page.box())
+            finally:
+                mark.remove()
+                page.restore()
+    return path, len(makers)
 
-        def save(fig: Figure) -> None:
-            nonlocal n
-            n += 1
-            mark = fig.text(
-                0.5,
-                0.005,
-                f"page {n} of {total}",
-                ha="center",
-                va="bottom",
-                fontsize=8,
-                color="#444444",
-            )
-            pdf.savefig(fig)
-            mark.remove()
 
-        save(_text_page(ctx.title, cover))
-        for section, fig in pages:
-            if fig is None:
-                save(_text_page(f"{section.number}. {section.title}", _section_lines(section)))
-                continue
-            f = fig.figure
-            head = f.text(
-                0.01,
-                0.995,
-                f"{section.number}. {section.title}",
-                ha="left",
-                va="top",
-                fontsize=9,
-                color="#444444",
-            )
-            save(f)
-            head.remove()
-    return path, n
+def _keep() -> None:
+    """Nothing to put back."""
+
+
+@dataclass(frozen=True)
+class _Page:
+    """A PDF page: the figure drawn on it, where the page's lower left corner is in the figure's
+    inches (the page may reach beyond the figure) and what puts the figure back afterwards."""
+
+    figure: Figure
+    origin_in: tuple[float, float] = (0.0, 0.0)
+    restore: Callable[[], None] = _keep
+
+    def box(self) -> Bbox:
+        """The page in the figure's inches: what is saved."""
+        from matplotlib.transforms import Bbox
+
+        x0, y0 = self.origin_in
+        return Bbox([[x0, y0], [x0 + PAGE_IN[0], y0 + PAGE_IN[1]]])
+
+
+def _fraction(fig: Figure, x_in: float, y_in: float) -> tuple[float, float]:
+    """A point given in the figure's inches as a fraction of the figure (what ``fig.text`` takes;
+    unlike inches, fractions follow the figure when ``savefig`` saves a box around it)."""
+    w, h = (float(v) for v in fig.get_size_inches())
+    return x_in / w, y_in / h
+
+
+def _figure_page(fig: Figure, heading: str) -> _Page:
+    """``fig`` on a page of :data:`PAGE_IN` (scaled to fit, never stretched), centred across, right
+    below a band that holds the section ``heading``: the heading lies outside the figure, so it
+    overlaps nothing of it."""
+    w, h = (float(v) for v in fig.get_size_inches())
+    room_w, room_h = FIGURE_ROOM_IN
+    scale = min(_MAX_ENLARGE, room_w / w, room_h / h)
+    if scale != 1.0:
+        fig.set_size_inches(w * scale, h * scale)
+    fw, fh = (float(v) for v in fig.get_size_inches())
+    x0 = -(PAGE_IN[0] - fw) / 2
+    y0 = fh + _MARGIN_IN + _HEADER_IN - PAGE_IN[1]
+    head = fig.text(*_fraction(fig, x0 + _MARGIN_IN + 0.2, fh + _HEADER_IN / 2), heading, ha="left",
+                    va="center", fontsize=11, weight="bold", color="#444444")
+    # Saving a box larger than the figure makes that box the figure's bbox while it is drawn, and a
+    # figure legend placed outside the axes is anchored to the figure's bbox (it would sit at the
+    # page's edge): so the layout is done here, at the figure's size on the page, and frozen, with
+    # such legends anchored to the figure itself.
+    engine = fig.get_layout_engine()
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    loose = [leg for leg in fig.legends if leg.get_bbox_to_anchor() is fig.bbox]
+    for leg in loose:
+        leg.set_bbox_to_anchor((0.0, 0.0, 1.0, 1.0), transform=fig.transFigure)
+
+    def restore() -> None:
+        for leg in loose:
+            leg.set_bbox_to_anchor(None)
+        fig.set_layout_engine(engine if engine is not None else "none")
+        head.remove()
+        fig.set_size_inches(w, h)
+
+    return _Page(fig, (x0, y0), restore)
 
 
 def _section_lines(section: Section) -> list[str]:

@@ -16,7 +16,7 @@ from typing import Any, Final
 import numpy as np
 
 from workbench.analysis import VIF_COLLINEAR, PushabilityModel
-from workbench.report.context import DataTable, Section
+from workbench.report.context import DataTable, Section, format_number
 
 __all__ = [
     "NO_FEATURES",
@@ -44,7 +44,8 @@ NO_PUSH: Final = (
     "no push events: run `workbench push-events` (or `workbench fit`, which computes them) "
     "to measure each run's f_max"
 )
-NO_MODEL: Final = "no model: pass --model FILE (fit one with `workbench fit`)"
+NO_MODEL: Final = ("no model in the store: fit one with `workbench fit` (or pass --model FILE or a model id "
+                   "from `workbench models`)")
 NO_FEATURES: Final = "no obstacle features: ingest the bags with features on (not --no-features)"
 
 
@@ -119,10 +120,11 @@ def force_section(
     run_f_max: Rows, has_labels: bool, run_frames: Mapping[str, int | None], push_hash: str | None,
     delta_n: float,
 ) -> Section:
-    """Mean and sample std of the runs' f_max per terrain and rock.
+    """Mean and sample std of the runs' f_max per terrain and rock, and how many of them held.
 
     ``run_f_max``: one row per run with push events (``run_id``, ``terrain``, ``rock``, ``valid``,
-    ``f_max_n``: the max of its push events in the labelled window); ``has_labels``: whether any
+    ``f_max_n``: the max of its push events in the labelled window; optional ``name``: its bag name,
+    ``outcome``: its outcome label, ``not_moved`` for a rock that held); ``has_labels``: whether any
     selected run has a label; ``run_frames``: run id -> ``runs.n_frames``."""
     if not run_f_max:
         return Section("force", "Run f_max by terrain and rock.", missing=NO_PUSH)
@@ -137,39 +139,71 @@ def force_section(
             f"{len(run_f_max)} runs have push events.",
             missing="no valid run with both terrain and rock labels: run `workbench label`",
         )
-    groups: dict[tuple[str, str], list[float]] = {}
+    groups: dict[tuple[str, str], list[Mapping[str, Any]]] = {}
     for r in used:
-        groups.setdefault((r["terrain"], r["rock"]), []).append(float(r["f_max_n"]))
-    stats: list[dict[str, Any]] = [
-        {
-            "terrain": t,
-            "rock": k,
-            "n_runs": len(v),
-            "mean_f_max_n": float(np.mean(v)),
-            "std_f_max_n": sample_std(v),
-        }
-        for (t, k), v in sorted(groups.items())
-    ]
+        groups.setdefault((r["terrain"], r["rock"]), []).append(r)
+    stats: list[dict[str, Any]] = []
+    for (t, k), rr in sorted(groups.items()):
+        v = [float(r["f_max_n"]) for r in rr]
+        stats.append(
+            {
+                "terrain": t,
+                "rock": k,
+                "n_runs": len(v),
+                "n_held": sum(r.get("outcome") == "not_moved" for r in rr),
+                "mean_f_max_n": float(np.mean(v)),
+                "std_f_max_n": sample_std(v),
+            }
+        )
     n_frames = sum(int(run_frames.get(r["run_id"]) or 0) for r in used)
     caption = (
         f"Mean and sample standard deviation (n−1; blank for a single run) of each run's peak push "
         f"force f_max (max of its push events, push config {push_hash}) over {len(used)} valid "
         f"labelled runs ({n_frames} frames) in {len(stats)} terrain × rock groups; error bars ±1 std, "
-        f"n = runs per bar; dashed line: force limit δ = {delta_n:g} N. "
+        f"above each bar: runs, and how many held (outcome not_moved). "
         f"{len(run_f_max) - len(used)} run(s) with push events but no valid terrain and rock label are "
-        f"left out."
+        f"left out. " + _force_limit_note(used, delta_n)
     )
+    columns = ("run_id", "name", "terrain", "rock", "valid", "outcome", "f_max_n")
     return Section(
         "force",
         caption,
         (
             DataTable.from_records(
-                "force_by_terrain_rock", ("terrain", "rock", "n_runs", "mean_f_max_n", "std_f_max_n"), stats
+                "force_by_terrain_rock",
+                ("terrain", "rock", "n_runs", "n_held", "mean_f_max_n", "std_f_max_n"),
+                stats,
             ),
-            DataTable.from_records("run_f_max", ("run_id", "terrain", "rock", "valid", "f_max_n"), run_f_max),
+            DataTable.from_records("run_f_max", columns, run_f_max),
         ),
         facts={"delta_n": delta_n},
     )
+
+
+def _force_limit_note(used: Rows, delta_n: float) -> str:
+    """What the dashed force limit is and how a run's f_max comes to lie above it."""
+    d = format_number(delta_n)
+    above = [r for r in used if float(r["f_max_n"]) > delta_n]
+    note = (
+        f"Dashed line: the force limit δ = {d} N, the arm's limit on the force along the push "
+        f"direction (the simulator's arm caps its push actuator there); a rock that needs more is "
+        f"not moved (outcome not_moved: it held) and is not pushable. f_max is the peak magnitude "
+        f"|F| of the whole tared force vector: besides the push force, capped at δ, it holds the "
+        f"sideways and vertical force between the tool and the rock's surface, which the arm does "
+        f"not limit; so a push stopped at the limit can read above δ. For a rock that held, f_max "
+        f"is a lower bound of the force it needs."
+    )
+    if not above:
+        return note + f" No run's f_max is above δ = {d} N."
+    held = sum(r.get("outcome") == "not_moved" for r in above)
+    known = sum(r.get("outcome") in ("moved", "not_moved") for r in above)
+    top = max(float(r["f_max_n"]) for r in above)
+    counts = (
+        f" {len(above)} of {len(used)} runs read above δ (up to {format_number(top)} N); "
+        + (f"{held} of them held." if known == len(above) else
+           f"{held} of them held, {len(above) - known} without an outcome label.")
+    )
+    return note + counts
 
 
 def dependency_section(model: PushabilityModel | None, model_problem: str | None = None) -> Section:
@@ -199,7 +233,7 @@ def dependency_section(model: PushabilityModel | None, model_problem: str | None
         f"standardised "
         "(N per standard deviation of the feature) with ±1 posterior standard deviation; the graph "
         "draws each feature → predicted f_max with width ∝ |coefficient| and colour by sign. "
-        f"Intercept {m.get('intercept_n')} N. Original-unit coefficients are in the CSV."
+        f"Intercept {format_number(m.get('intercept_n'))} N. Original-unit coefficients are in the CSV."
         + (
             f" Hatched bars: collinear features (variance inflation factor > {VIF_COLLINEAR:.0f}: "
             f"{', '.join(collinear)}); the model's predictions stand, but how the effect is shared "
@@ -306,9 +340,14 @@ def slope_section(targets: Rows, has_labels: bool, features_hash: str | None) ->
     )
 
 
-def volume_section(targets: Rows, has_labels: bool, features_hash: str | None) -> Section:
-    """Estimated volume of the target obstacle per rock label, rocks ordered by their mean volume.
-    ``targets``: as :func:`slope_section`'s, ``value`` the volume in m³ and ``grp`` the rock."""
+def volume_section(
+    targets: Rows, has_labels: bool, features_hash: str | None,
+    true_volumes: Mapping[str, float] | None = None,
+) -> Section:
+    """Estimated volume of the target obstacle per rock label. ``targets``: as
+    :func:`slope_section`'s, ``value`` the volume in m³ and ``grp`` the rock; ``true_volumes``: rock
+    label -> its true volume (m³) where known (the simulator's truth). Rocks with a true volume come
+    first, smallest first, then the others by name: never by their own estimate."""
     if features_hash is None:
         return Section("volume", "V by rock.", missing=NO_FEATURES)
     if not targets:
@@ -319,23 +358,36 @@ def volume_section(targets: Rows, has_labels: bool, features_hash: str | None) -
             if not has_labels
             else "no valid run with a rock label has a target obstacle",
         )
-    _, summary = running_tables(targets, "rock", "volume_m3", "m3")
-    order = [str(s["rock"]) for s in sorted(summary, key=lambda s: (s["mean_m3"], s["rock"]))]
+    truth = {str(k): float(v) for k, v in (true_volumes or {}).items() if v is not None and math.isfinite(v)}
+    rocks = sorted({str(r["grp"]) for r in targets})
+    order = sorted(rocks, key=lambda k: (k not in truth, truth.get(k, 0.0), k))
     running, summary = running_tables(targets, "rock", "volume_m3", "m3", order)
+    for s in summary:
+        s["true_m3"] = truth.get(str(s["rock"]))
     n_runs = len({r["run_id"] for r in targets})
+    n_known = sum(k in truth for k in rocks)
+    n_nonpositive = sum(1 for r in targets if r["value"] is not None and float(r["value"]) <= 0)
+    if n_known == len(rocks):
+        ordered = ("rocks ordered by their true volume (the simulator's truth, dashed line in the "
+                   "rock's colour), smallest first")
+    elif n_known:
+        ordered = (f"the {n_known} rocks with a true volume (the simulator's truth, dashed line) "
+                   "first, smallest first, then the others by name")
+    else:
+        ordered = "no true rock size is known (no simulator truth), so rocks are ordered by name"
     caption = (
         f"Estimated volume V of the target obstacle over {len(targets)} frames of {n_runs} valid "
-        f"runs, per "
-        "rock label; frames in run order; line: running mean, band: running sample std. The labels "
-        "give "
-        "no true rock size, so rocks are ordered by their mean estimated volume."
+        f"runs, per rock label, on a log axis (the rocks differ by orders of magnitude); frames in "
+        f"run order; line: running mean, band: running sample std; {ordered}."
+        + (f" {n_nonpositive} frame(s) with V ≤ 0 cannot be drawn on the log axis (they are in the "
+           "CSV)." if n_nonpositive else "")
     )
     return Section(
         "volume",
         caption,
         (
             DataTable.from_records(
-                "volume_summary", ("rock", "n_runs", "n_frames", "mean_m3", "std_m3"), summary
+                "volume_summary", ("rock", "n_runs", "n_frames", "mean_m3", "std_m3", "true_m3"), summary
             ),
             DataTable.from_records(
                 "volume_running",
