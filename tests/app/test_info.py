@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from factories import make_clouds, make_wrenches, write_bag
 
-from workbench.app.info import BagFailure, BagInfo, describe_bags
-from workbench.core import BagError
+from workbench.app.info import BagFailure, BagInfo, bag_info, describe_bags, iso_utc
+from workbench.core import BagError, UsageError
 
 
 def test_an_unreadable_bag_is_a_failure_and_the_others_are_still_described(tmp_path: Path) -> None:
@@ -32,3 +32,21 @@ def test_an_unreadable_bag_is_a_failure_and_the_others_are_still_described(tmp_p
 def test_a_path_that_does_not_exist_is_an_error_for_the_whole_call(tmp_path: Path) -> None:
     with pytest.raises(BagError, match="no such file"):
         describe_bags([tmp_path / "missing.bag"])
+
+
+def test_a_folder_without_bags_is_the_usage_error_ingest_gives(tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "notes.txt").write_text("no bag here")
+    with pytest.raises(UsageError, match=f"^no bag files found in {tmp_path / 'empty'}$"):
+        describe_bags([tmp_path / "empty"])
+
+
+def test_start_and_end_are_the_first_and_last_message_times_as_ns_and_iso_utc(tmp_path: Path) -> None:
+    wrenches = make_wrenches(20)
+    write_bag(tmp_path / "a.bag", "ros1", make_clouds(2, 50), wrenches)
+    doc = bag_info(tmp_path / "a.bag").as_dict()
+    assert (doc["start_ns"], doc["end_ns"]) == (wrenches[0].stamp_ns, 1_700_000_000_100_000_000)
+    assert (doc["start_utc"], doc["end_utc"]) == ("2023-11-14T22:13:20.000000000Z",
+                                                  "2023-11-14T22:13:20.100000000Z")
+    assert iso_utc(1_700_000_000_000_000_001) == "2023-11-14T22:13:20.000000001Z"
+    assert iso_utc(None) is None

@@ -4,6 +4,8 @@ and edits made elsewhere while the page is open. Screenshots go to test-output/l
 from __future__ import annotations
 
 import importlib.util
+import itertools
+import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -191,4 +193,69 @@ def test_a_stale_form_saves_on_top_and_is_told_what_it_missed(
     assert (label.terrain, label.rock) == ("uphill", "cli-rock")
     assert [e.author for e in desk.history(run_id)] == ["cli-user", "tester@web"]
     page.shot(screenshots, "06-stale-form-told")
+    assert page.errors == []
+
+
+def _nice_steps(labels: list[str]) -> tuple[float, list[float]]:
+    """The common step of axis tick labels (numbers, a unit allowed after a space), and the values."""
+    values = [float(t.split()[0]) for t in labels]
+    steps = {round(b - a, 9) for a, b in itertools.pairwise(values)}
+    assert len(steps) == 1, labels  # evenly spaced
+    [step] = steps
+    mantissa = step / 10 ** math.floor(math.log10(step))
+    assert round(mantissa, 6) in (1.0, 2.0, 2.5, 5.0), labels  # a nice step: 1, 2, 2.5 or 5 x 10^k
+    assert all(abs(v / step - round(v / step)) < 1e-6 for v in values), labels  # on multiples of it
+    return step, values
+
+
+def test_the_page_shows_every_column_integers_as_integers_nice_ticks_and_cloud_axes_in_metres(
+        browser: Any, served: tuple[LabelDesk, LabelServer], screenshots: Path,
+        cli: Callable[..., Any]) -> None:
+    width = 1000  # the runs pane at its narrowest (420 px): the health column used to be cut off from here up
+    desk, server = served
+    for other in desk.runs()[1:]:  # the widest labels there are, so the columns take their most room
+        res = cli("label", "set", other.run_id, "--terrain", "downhill", "--outcome", "not_moved", "--rock",
+                  "rock12", "--invalid", "--store", desk.store.root)
+        assert res.code == 0, res.err
+    run = desk.runs()[0]
+    centre = desk.cloud(run.run_id, 0).xyz.mean(axis=0)
+    write_features_row(desk.store, run.run_id, "obstacles", "cfg1", topic="/camera/points", frame_index=0,
+                       is_target=True, vpp_class="P", cx=float(centre[0]), cy=float(centre[1]),
+                       cz=float(centre[2]), dx=0.4, dy=0.4, dz=0.4, volume_m3=0.064, n_points=73)
+    page = Page(browser, f"{server.url}?poll=0#run={run.run_id}")
+    p = page.page
+    p.set_viewport_size({"width": width, "height": 900})
+    p.wait_for_selector(f'#trace[data-run="{run.run_id}"] polyline.force')
+    p.wait_for_selector("#target th")
+    page.shot(screenshots, f"07-axes-and-columns-{width}")
+
+    wrap = p.locator(".table-wrap")
+    assert wrap.evaluate("e => e.scrollWidth <= e.clientWidth"), "the runs table scrolls sideways"
+    right = wrap.bounding_box()["x"] + wrap.bounding_box()["width"]
+    for cell in [p.locator("#runs thead th").last, *p.locator("#runs tbody tr td:last-child").all()]:
+        box = cell.bounding_box()
+        assert box["x"] + box["width"] <= right + 0.5, "the health column is cut off"
+        assert cell.evaluate("e => e.scrollWidth <= e.clientWidth")
+    assert p.locator("#runs tbody tr td:last-child").all_inner_texts() == ["ok"] * 4
+
+    features = dict(zip(p.locator("#target th").all_inner_texts(), p.locator("#target td").all_inner_texts(),
+                        strict=True))
+    assert features["n_points"] == "73"
+    assert features["dx"] == "0.4000"
+
+    force_max = float(desk.trace(run.run_id).force_n.max())
+    step, forces = _nice_steps(p.locator("#trace text.force-tick").all_text_contents())
+    assert forces[0] == 0
+    assert forces[-1] >= force_max > forces[-1] - step  # the axis ends at the first tick above the data
+    times = p.locator("#trace text.time-tick").all_text_contents()
+    assert all(t.endswith(" s") for t in times)
+    assert _nice_steps(times)[1][0] == 0
+
+    for view, (across, up) in (("top", ("x", "y")), ("side", ("x", "z"))):
+        canvas = p.locator(f"#cloud-{view}")
+        _nice_steps(str(canvas.get_attribute("data-ticks-a")).split())
+        _nice_steps(str(canvas.get_attribute("data-ticks-b")).split())
+        label = str(canvas.get_attribute("aria-label"))
+        assert label.startswith(f"{across} from "), label
+        assert f" m, {up} from " in label, label
     assert page.errors == []

@@ -37,3 +37,15 @@ def test_a_match_starts_at_a_word_not_inside_one() -> None:
 def test_a_malformed_pattern_is_refused(pattern: str, message: str) -> None:
     with pytest.raises(LabelInputError, match=message):
         NamePattern.compile(pattern)
+
+
+@pytest.mark.parametrize(("pattern", "example"), [
+    ("{terrain}_{rock}_run{n}", "flat_rock1_run1"),
+    ("sim_{terrain}_{rock}_{date}", "sim_flat_rock1_x"),
+    ("{terrain}_{rock:r[0-9]}", None),  # its own regex rejects the stock rock id: no example to show
+])
+def test_a_pattern_shows_a_name_it_matches(pattern: str, example: str | None) -> None:
+    compiled = NamePattern.compile(pattern)
+    assert compiled.example() == example
+    if example is not None:
+        assert compiled.parse(example) is not None

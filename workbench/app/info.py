@@ -8,15 +8,25 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from workbench.app.outcome import Outcome
-from workbench.core import WorkbenchError
+from workbench.core import UsageError, WorkbenchError
 from workbench.decode import MessageTypes
 from workbench.io import BagSummary, find_bags, open_bag
 
-__all__ = ["BagFailure", "BagInfo", "BagsReport", "TopicInfo", "bag_info", "describe_bags"]
+__all__ = ["BagFailure", "BagInfo", "BagsReport", "TopicInfo", "bag_info", "describe_bags", "iso_utc"]
+
+
+def iso_utc(time_ns: int | None) -> str | None:
+    """``time_ns`` (integer ns since the Unix epoch) as ISO 8601 UTC to the nanosecond, e.g.
+    ``2023-11-14T22:13:20.000000000Z``; ``None`` for ``None``."""
+    if time_ns is None:
+        return None
+    seconds, nanos = divmod(time_ns, 1_000_000_000)
+    return f"{datetime.fromtimestamp(seconds, UTC):%Y-%m-%dT%H:%M:%S}.{nanos:09d}Z"
 
 
 @dataclass(frozen=True)
@@ -49,12 +59,23 @@ class BagInfo:
             return 0.0
         return (s.end_ns - s.start_ns) / 1e9
 
+    @property
+    def start_utc(self) -> str | None:
+        """The first message's time as ISO 8601 UTC (``None`` for a bag without messages)."""
+        return iso_utc(self.summary.start_ns)
+
+    @property
+    def end_utc(self) -> str | None:
+        """The last message's time as ISO 8601 UTC (``None`` for a bag without messages)."""
+        return iso_utc(self.summary.end_ns)
+
     def as_dict(self) -> dict[str, Any]:
         """Plain data (the objects of ``workbench info --json``)."""
         s = self.summary
         return {
             "path": str(s.path), "format": s.format, "storage": s.storage, "compression": s.compression,
             "size_bytes": s.size_bytes, "start_ns": s.start_ns, "end_ns": s.end_ns,
+            "start_utc": self.start_utc, "end_utc": self.end_utc,
             "duration_s": self.duration_s, "n_messages": self.n_messages, "n_announced": s.n_announced,
             "health": self.health, "warnings": list(self.warnings),
             "topics": [{"topic": t.topic, "msgtype": t.msgtype, "n_messages": t.n_messages,
@@ -130,9 +151,16 @@ def bag_info(path: Path, *, count: bool = True) -> BagInfo:
 def describe_bags(paths: Sequence[Path], *, count: bool = True,
                   on_bag: Callable[[BagInfo | BagFailure], None] | None = None) -> BagsReport:
     """Describe every bag found under ``paths`` (see :func:`workbench.io.find_bags`); ``on_bag`` hears
-    each as it is done. One bag's :class:`~workbench.core.WorkbenchError` costs that bag only."""
+    each as it is done. One bag's :class:`~workbench.core.WorkbenchError` costs that bag only.
+
+    Raises:
+        UsageError: no bag was found (the same error as ``workbench ingest``'s).
+    """
+    bags = find_bags(list(paths))
+    if not bags:
+        raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
     entries: list[BagInfo | BagFailure] = []
-    for bag in find_bags(list(paths)):
+    for bag in bags:
         entry: BagInfo | BagFailure
         try:
             entry = bag_info(bag, count=count)

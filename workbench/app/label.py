@@ -295,12 +295,24 @@ def export_labels_to(store_root: Path, out: Path, fmt: ExportKind = "csv") -> in
     return n
 
 
+def _none_matched(pattern: NamePattern, names: Sequence[str]) -> str:
+    """The one line of a from-names that matched nothing: how many runs, some names, what was expected."""
+    if not names:
+        return f"no runs in the store to label from names with pattern {pattern.pattern!r}; ingest bags first"
+    shown = ", ".join(repr(n) for n in names[:3]) + (", ..." if len(names) > 3 else "")
+    example = pattern.example()
+    like = f"names like {example!r}" if example else "names matching it"
+    return (f"no run name matches the pattern {pattern.pattern!r}: looked at {len(names)} run(s) ({shown}); "
+            f"it expects {like}, the pattern starting at a word; nothing was written")
+
+
 def labels_from_names(store_root: Path, pattern: str, *, author: str, config: Path | None = None,
                       dry_run: bool = False, overwrite: bool = False) -> NamesReport:
     """Labels parsed out of the runs' source file names (``label from-names``).
 
     Fields already set are kept unless ``overwrite``. A parsed value the vocabulary does not admit
-    is an error for the whole batch (nothing is written).
+    is an error for the whole batch (nothing is written), and so is a pattern that matches no run's
+    name (a :class:`LabelInputError` saying how many runs were looked at and what names it expects).
     """
     compiled = NamePattern.compile(pattern)
     desk = open_desk(store_root, config, readonly=dry_run)
@@ -325,6 +337,8 @@ def labels_from_names(store_root: Path, pattern: str, *, author: str, config: Pa
             old = current.value(name)  # type: ignore[arg-type]
             if old != value and (overwrite or old is None):
                 planned.append(PlannedChange(info.run_id, info.name, name, old, value))
+    if not matched:
+        raise LabelInputError(_none_matched(compiled, unmatched))
     if errors:
         more = f" (and {len(errors) - 3} more)" if len(errors) > 3 else ""
         raise LabelInputError("; ".join(errors[:3]) + more + "; nothing was written")

@@ -68,6 +68,13 @@ class NamePattern:
                                   f"{', '.join('{' + f + '}' for f in NAME_FIELDS)}")
         return cls(pattern, re.compile("".join(parts)), tuple(fields))
 
+    def example(self) -> str | None:
+        """A name the pattern matches (``flat_rock1_run1`` for ``{terrain}_{rock}_run{n}``), to show a
+        user what it expects; ``None`` when a placeholder's own regex rejects the stock values."""
+        stock = {"terrain": "flat", "rock": "rock1", "outcome": "moved", "n": "1"}
+        name = _PLACEHOLDER.sub(lambda m: stock.get(m.group(1), "x"), self.pattern)
+        return name if self.parse(name) is not None else None
+
     def parse(self, name: str) -> dict[str, str] | None:
         """The label fields found in ``name`` (terrain and outcome lower-cased), or None if no match."""
         m = self.regex.search(name)

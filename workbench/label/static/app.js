@@ -124,8 +124,8 @@ function renderRuns() {
     const tr = el("tr", { dataset: { run: r.run_id }, class: [
       lab.labelled ? "labelled" : "unlabelled", r.run_id === state.current ? "current" : "",
       lab.valid === false ? "invalid" : ""].join(" ").trim() },
-    el("td", { title: r.run_id }, r.stem), el("td", {}, lab.terrain || ""), el("td", {}, lab.rock || ""),
-    el("td", {}, lab.outcome || ""), el("td", {}, lab.valid === false ? "no" : ""),
+    el("td", { title: r.run_id, class: "name" }, ...breakable(r.stem)), el("td", {}, lab.terrain || ""),
+    el("td", {}, lab.rock || ""), el("td", {}, lab.outcome || ""), el("td", {}, lab.valid === false ? "no" : ""),
     el("td", { class: `health-${r.health}` }, r.health));
     tr.addEventListener("click", () => selectRun(r.run_id));
     body.append(tr);
@@ -137,6 +137,14 @@ function renderRuns() {
   $("runs-count").textContent = `${state.order.length} of ${state.runs.length} runs shown`;
   const cur = body.querySelector("tr.current");
   if (cur) cur.scrollIntoView({ block: "nearest" });
+}
+
+// A bag name that may wrap after its separators (sim_uphill_<wbr>rock0_<wbr>run000), so that a narrow
+// runs pane still shows every column.
+function breakable(name) {
+  const out = [];
+  for (const part of name.split(/(?<=[_\-.])/)) out.push(part, document.createElement("wbr"));
+  return out.slice(0, -1);
 }
 
 function progress() {
@@ -334,18 +342,43 @@ async function poll() {
   }
 }
 
+// -- axes ticks --------------------------------------------------------------------------------
+// Nice numbers (1, 2, 2.5 or 5 times a power of ten) like matplotlib's MaxNLocator: force ticks at
+// 0/5/10/15/20 N, not 0/5.5/11/16.5/22.
+
+function niceStep(span, maxTicks) {
+  const raw = Math.max(span, 1e-9) / Math.max(maxTicks - 1, 1);
+  const mag = 10 ** Math.floor(Math.log10(raw));
+  const f = raw / mag;
+  return (f <= 1 ? 1 : f <= 2 ? 2 : f <= 2.5 ? 2.5 : f <= 5 ? 5 : 10) * mag;
+}
+
+// Ticks over [lo, hi]: every multiple of a nice step inside the range (outward: from the multiple at
+// or below lo to the one at or above hi), with the step's number of decimals for the labels.
+function niceTicks(lo, hi, maxTicks, outward, fixedStep) {
+  const step = fixedStep || niceStep(hi - lo, maxTicks);
+  const first = (outward ? Math.floor(lo / step + 1e-9) : Math.ceil(lo / step - 1e-9)) * step;
+  const last = (outward ? Math.ceil(hi / step - 1e-9) : Math.floor(hi / step + 1e-9)) * step;
+  let decimals = 0;
+  while (decimals < 6 && Math.abs(step * 10 ** decimals - Math.round(step * 10 ** decimals)) > 1e-6) decimals += 1;
+  const values = [];
+  for (let v = first; v <= last + step * 1e-6; v += step) values.push(Math.abs(v) < step * 1e-9 ? 0 : v);
+  return { step, values, lo: first, hi: last, text: (v) => v.toFixed(decimals) };
+}
+
 // -- force trace -------------------------------------------------------------------------------
 
-const PLOT = { w: 760, h: 220, left: 46, right: 10, top: 10, bottom: 28 };
+const PLOT = { w: 760, h: 220, left: 46, right: 14, top: 10, bottom: 28 };
 
 function traceScales() {
   const t = state.trace;
   const tMax = Math.max(t.t_s.length ? t.t_s[t.t_s.length - 1] : 1, 1e-3);
-  const fMax = Math.max(...t.force_n.filter((f) => f !== null), 1) * 1.1;
+  const fTicks = niceTicks(0, Math.max(...t.force_n.filter((f) => f !== null), 1), 6, true);
+  const fMax = fTicks.hi;
   const x = (s) => PLOT.left + (s / tMax) * (PLOT.w - PLOT.left - PLOT.right);
   const y = (f) => PLOT.h - PLOT.bottom - (f / fMax) * (PLOT.h - PLOT.top - PLOT.bottom);
   const sOf = (px) => Math.min(Math.max((px - PLOT.left) / (PLOT.w - PLOT.left - PLOT.right), 0), 1) * tMax;
-  return { x, y, sOf, tMax, fMax };
+  return { x, y, sOf, tMax, fMax, fTicks, tTicks: niceTicks(0, tMax, 8, false) };
 }
 
 function drawTrace() {
@@ -360,7 +393,7 @@ function drawTrace() {
     svg.append(msg);
     return;
   }
-  const { x, y, tMax, fMax } = traceScales();
+  const { x, y, fTicks, tTicks } = traceScales();
   const band = (s0, s1, cls) => svg.append(svgEl("rect", {
     x: x(Math.min(s0, s1)), y: PLOT.top, width: Math.abs(x(s1) - x(s0)), height: PLOT.h - PLOT.top - PLOT.bottom,
     class: cls }));
@@ -389,15 +422,17 @@ function drawTrace() {
     y2: PLOT.h - PLOT.bottom, class: "axis-line" }));
   svg.append(svgEl("line", { x1: PLOT.left, x2: PLOT.left, y1: PLOT.top, y2: PLOT.h - PLOT.bottom,
     class: "axis-line" }));
-  const ticks = (max, n) => Array.from({ length: n + 1 }, (_, i) => (max * i) / n);
-  for (const s of ticks(tMax, 5)) {
-    const lab = svgEl("text", { x: x(s), y: PLOT.h - 10, "text-anchor": "middle", class: "axis" });
-    lab.textContent = `${s.toFixed(1)} s`;
+  for (const s of tTicks.values) {
+    svg.append(svgEl("line", { x1: x(s), x2: x(s), y1: PLOT.h - PLOT.bottom, y2: PLOT.h - PLOT.bottom + 4,
+      class: "axis-line" }));
+    const lab = svgEl("text", { x: x(s), y: PLOT.h - 10, "text-anchor": "middle", class: "axis time-tick" });
+    lab.textContent = `${tTicks.text(s)} s`;
     svg.append(lab);
   }
-  for (const f of ticks(fMax / 1.1, 4)) {
-    const lab = svgEl("text", { x: PLOT.left - 4, y: y(f) + 4, "text-anchor": "end", class: "axis" });
-    lab.textContent = `${f.toFixed(0)}`;
+  for (const f of fTicks.values) {
+    svg.append(svgEl("line", { x1: PLOT.left - 4, x2: PLOT.left, y1: y(f), y2: y(f), class: "axis-line" }));
+    const lab = svgEl("text", { x: PLOT.left - 6, y: y(f) + 4, "text-anchor": "end", class: "axis force-tick" });
+    lab.textContent = fTicks.text(f);
     svg.append(lab);
   }
   const unit = svgEl("text", { x: 4, y: PLOT.top + 8, class: "axis" });
@@ -461,7 +496,7 @@ function setCloud(cloud) {
   if (cloud.target) {
     for (const [k, v] of Object.entries(cloud.target)) {
       if (k === "obstacle" || k === "is_target") continue;
-      body.append(el("tr", {}, el("th", {}, k), el("td", {}, typeof v === "number" ? v.toPrecision(4) : show(v))));
+      body.append(el("tr", {}, el("th", {}, k), el("td", {}, featureText(v))));
     }
   } else if (cloud.frame_index !== null) {
     body.append(el("tr", {}, el("td", {}, cloud.obstacles.length ? "no target obstacle in this frame"
@@ -471,6 +506,17 @@ function setCloud(cloud) {
   drawCloud($("cloud-side"), 0, 2);
 }
 
+// A feature value: integers (n_points) as integers, other numbers to 4 significant digits.
+function featureText(v) {
+  if (typeof v !== "number") return show(v);
+  return Number.isInteger(v) ? String(v) : v.toPrecision(4);
+}
+
+const CLOUD_MARGIN = { left: 46, right: 10, top: 10, bottom: 36 };
+const AXIS_NAMES = ["x", "y", "z"];
+
+// One view of the cloud: axes ``a`` (across) and ``b`` (up) at one scale (so shapes are true), with a
+// grid, ticks in metres and the axis names. The ticks are also on the canvas's data-ticks-a/-b.
 function drawCloud(canvas, a, b) {
   const ctx = canvas.getContext("2d");
   const w = canvas.width;
@@ -478,6 +524,8 @@ function drawCloud(canvas, a, b) {
   ctx.fillStyle = "#fbfbfa";
   ctx.fillRect(0, 0, w, h);
   const c = state.cloud;
+  canvas.dataset.ticksA = "";
+  canvas.dataset.ticksB = "";
   if (!c || !c.points.length) return;
   const p = c.points;
   let minA = Infinity; let maxA = -Infinity; let minB = Infinity; let maxB = -Infinity;
@@ -485,15 +533,58 @@ function drawCloud(canvas, a, b) {
     minA = Math.min(minA, p[i + a]); maxA = Math.max(maxA, p[i + a]);
     minB = Math.min(minB, p[i + b]); maxB = Math.max(maxB, p[i + b]);
   }
-  const pad = 10;
-  const scale = Math.min((w - 2 * pad) / Math.max(maxA - minA, 1e-6), (h - 2 * pad) / Math.max(maxB - minB, 1e-6));
+  const m = CLOUD_MARGIN;
+  const pw = w - m.left - m.right;
+  const ph = h - m.top - m.bottom;
+  const scale = Math.min(pw / Math.max(maxA - minA, 0.05), ph / Math.max(maxB - minB, 0.05));  // px per m
+  const a0 = (minA + maxA) / 2 - pw / 2 / scale;
+  const b0 = (minB + maxB) / 2 - ph / 2 / scale;
+  const px = (v) => m.left + (v - a0) * scale;
+  const py = (v) => m.top + ph - (v - b0) * scale;
+  const step = niceStep(Math.max(pw, ph) / scale, 6);  // one step across and up: the grid is square
+  const tA = niceTicks(a0, a0 + pw / scale, 6, false, step);
+  const tB = niceTicks(b0, b0 + ph / scale, 6, false, step);
+  ctx.strokeStyle = "#e4e7eb";
+  ctx.lineWidth = 1;
+  ctx.beginPath();
+  for (const v of tA.values) {
+    const x = Math.round(px(v)) + 0.5;
+    ctx.moveTo(x, m.top); ctx.lineTo(x, m.top + ph);
+  }
+  for (const v of tB.values) {
+    const y = Math.round(py(v)) + 0.5;
+    ctx.moveTo(m.left, y); ctx.lineTo(m.left + pw, y);
+  }
+  ctx.stroke();
   const order = [...c.classes.keys()].sort((i, j) => c.classes[i] - c.classes[j]);  // target drawn last
   for (const i of order) {
     ctx.fillStyle = CLASS_COLOURS[c.classes[i]] || CLASS_COLOURS[0];
-    const px = pad + (p[3 * i + a] - minA) * scale;
-    const py = h - pad - (p[3 * i + b] - minB) * scale;
-    ctx.fillRect(px - 1, py - 1, c.classes[i] === 3 ? 3 : 2, c.classes[i] === 3 ? 3 : 2);
+    const size = c.classes[i] === 3 ? 3 : 2;
+    ctx.fillRect(px(p[3 * i + a]) - 1, py(p[3 * i + b]) - 1, size, size);
   }
+  ctx.strokeStyle = "#667080";
+  ctx.strokeRect(m.left + 0.5, m.top + 0.5, pw, ph);
+  ctx.fillStyle = "#667080";
+  ctx.font = "11px system-ui, sans-serif";
+  ctx.textAlign = "center";
+  ctx.textBaseline = "top";
+  for (const v of tA.values) ctx.fillText(tA.text(v), px(v), m.top + ph + 3);
+  ctx.textAlign = "right";
+  ctx.textBaseline = "middle";
+  for (const v of tB.values) ctx.fillText(tB.text(v), m.left - 4, py(v));
+  ctx.textAlign = "center";
+  ctx.textBaseline = "bottom";
+  ctx.fillText(`${AXIS_NAMES[a]} (m)`, m.left + pw / 2, h - 2);
+  ctx.save();
+  ctx.translate(10, m.top + ph / 2);
+  ctx.rotate(-Math.PI / 2);
+  ctx.textBaseline = "middle";
+  ctx.fillText(`${AXIS_NAMES[b]} (m)`, 0, 0);
+  ctx.restore();
+  canvas.dataset.ticksA = tA.values.map(tA.text).join(" ");
+  canvas.dataset.ticksB = tB.values.map(tB.text).join(" ");
+  canvas.setAttribute("aria-label", `${AXIS_NAMES[a]} from ${tA.text(tA.lo)} to ${tA.text(tA.hi)} m, `
+    + `${AXIS_NAMES[b]} from ${tB.text(tB.lo)} to ${tB.text(tB.hi)} m, grid every ${tA.text(step)} m`);
 }
 
 async function stepFrame(delta) {
