@@ -367,4 +367,5 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
                              perception=perception, push=push)
     # One bag at a time here: its frames' features then use the worker processes instead.
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
-    return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here)
+    return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
+                    describe=lambda r: f"{Path(r.path).name} {r.status}")

@@ -246,8 +246,10 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     store = Store.open(store_root)
     known = store.run_ids()
     wanted = store.resolve_runs(run_ids) if run_ids else known
+    names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_features_for_run, store, known=known, config=config, force=force)
-    return run_each(wanted, work, on_result=on_result, on_fault=_failed)
+    return run_each(wanted, work, on_result=on_result, on_fault=_failed, progress="features",
+                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}")
 
 
 def _failed(run_id: str, err: BaseException) -> FeatureRunResult:

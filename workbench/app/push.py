@@ -110,8 +110,10 @@ def compute_push_events(store_root: Path, config: PushConfig | None = None,
         why = fault_reason(err)
         return PushRunResult(run_id, "failed", 0, None, (f"push detection failed: {why}",), key, why)
 
+    names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_one, store, cfg=cfg, key=key, force=force)
-    return run_each(ids, work, on_result=on_result, on_fault=failed)
+    return run_each(ids, work, on_result=on_result, on_fault=failed, progress="push events",
+                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}")
 
 
 def skipped_pushes(results: Sequence[PushRunResult]) -> tuple[SkippedRun, ...]:

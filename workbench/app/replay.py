@@ -84,7 +84,10 @@ def _label(store: Store, run_id: str) -> tuple[str | None, str | None]:
 def load_case(
     store: Store, run_id: str, truth: bool, perception: PerceptionConfig, pose_topic: str | None = None
 ) -> ReplayCase:
-    """Gather one run's replay inputs (never raises for missing data: the replay reports it)."""
+    """Gather one run's replay inputs (never raises for missing data: the replay reports it).
+
+    Makes several queries: call it inside :meth:`~workbench.store.Store.snapshot` to share one
+    connection between them."""
     rid = sql_string(run_id)
     runs = store.query(f"SELECT source_path FROM runs WHERE run_id = {rid}").to_pylist()
     if not runs:
@@ -230,7 +233,8 @@ def _replay_one(
 ) -> ReplayOutcome:
     store = Store.open(Path(store_root))
     try:
-        case = load_case(store, run_id, truth, perception)
+        with store.snapshot():  # the run's queries share one connection
+            case = load_case(store, run_id, truth, perception)
         outcome = replay_case(case, params)
     except RUN_FAULTS as err:
         outcome = _failed(run_id, truth, err)
@@ -278,9 +282,11 @@ def replay_runs(
     """
     store = Store.open(store_root)
     ids = store.resolve_runs(run_ids) if run_ids else store.run_ids()
+    names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_replay_one, str(store.root), params=params, truth=truth,
                              perception=perception or PerceptionConfig(), write=write)
-    return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn",
+    return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn", progress="replay",
+                    describe=lambda o: f"{names.get(o.run_id, o.run_id)} {o.status}",
                     on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "))
 
 
@@ -390,11 +396,12 @@ def _cases(store: Store, run_ids: Sequence[str], truth: bool, perception: Percep
            problems: dict[str, str]) -> list[ReplayCase]:
     """The replay cases of ``run_ids``; a run whose case cannot be gathered goes to ``problems``."""
     cases = []
-    for run_id in run_ids:
-        try:
-            cases.append(load_case(store, run_id, truth, perception))
-        except RUN_FAULTS as err:
-            problems[run_id] = fault_reason(err)
+    with store.snapshot():  # one connection for every run's queries
+        for run_id in run_ids:
+            try:
+                cases.append(load_case(store, run_id, truth, perception))
+            except RUN_FAULTS as err:
+                problems[run_id] = fault_reason(err)
     return cases
 
 

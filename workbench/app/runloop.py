@@ -21,6 +21,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Literal, TypeVar
 
 from workbench.app.faults import RUN_FAULTS
+from workbench.core.progress import task
 
 __all__ = ["WORKER_FAULTS", "die_with_parent", "run_each"]
 
@@ -38,7 +39,9 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
              on_result: Callable[[R], None] | None = None,
              on_fault: Callable[[T, BaseException], R] | None = None,
              in_process: Callable[[T], R] | None = None,
-             start_method: StartMethod | None = None) -> list[R]:
+             start_method: StartMethod | None = None,
+             progress: str | None = None,
+             describe: Callable[[R], str] | None = None) -> list[R]:
     """``work(item)`` for every item, in ``jobs`` worker processes when ``jobs > 1`` and there is
     more than one item, else here (``in_process`` replaces ``work`` then, e.g. to use threads that
     a pool worker must not start).
@@ -47,7 +50,22 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
     an error of :data:`WORKER_FAULTS` becomes ``on_fault(item, err)``; without, it propagates.
     ``work`` must be picklable for a pool (a module-level function or a ``functools.partial`` of
     one); ``start_method`` picks the pool's (``spawn`` for libraries that do not survive a fork).
+    ``progress`` names the work for the progress listener (:mod:`workbench.core.progress`), which
+    hears ``describe(result)`` (default ``str(item)``) as each item is settled.
     """
+    if progress is None:
+        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, None, None)
+    with task(progress, len(items)) as advance:
+        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, advance, describe)
+
+
+def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
+              on_result: Callable[[R], None] | None,
+              on_fault: Callable[[T, BaseException], R] | None,
+              in_process: Callable[[T], R] | None,
+              start_method: StartMethod | None,
+              advance: Callable[[str], None] | None,
+              describe: Callable[[R], str] | None) -> list[R]:
     results: list[R] = []
 
     def settle(item: T, get: Callable[[], R]) -> None:
@@ -61,6 +79,8 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
         results.append(res)
         if on_result is not None:
             on_result(res)
+        if advance is not None:
+            advance(describe(res) if describe is not None else str(item))
 
     if jobs <= 1 or len(items) <= 1:
         here = in_process or work

@@ -25,6 +25,7 @@ from workbench.app.model import ModelSetup, fit_model
 from workbench.app.perception import PerceptionConfig
 from workbench.app.report import make_report
 from workbench.core import SimError, load_config
+from workbench.core.progress import task
 from workbench.features import PushConfig
 from workbench.sim import CAMPAIGN_FILE, BagFormatName, SimConfig, simulate_campaign, truth_path
 from workbench.store import STORE_FILE, Store, write_json_atomic
@@ -40,7 +41,13 @@ def load_sim_config(path: Path | None) -> SimConfig:
 def simulate(n_runs: int, out_dir: Path, fmt: BagFormatName, seed: int, config: SimConfig, jobs: int,
              on_done: Callable[[int, Path], None] | None = None) -> list[Path]:
     """Simulate ``n_runs`` experiments into ``out_dir`` (bags plus ``<bag>.truth.json`` sidecars)."""
-    return simulate_campaign(n_runs, out_dir, fmt, seed, config, jobs, on_done=on_done)
+    with task("simulate", n_runs) as advance:
+        def done(i: int, path: Path) -> None:
+            if on_done is not None:
+                on_done(i, path)
+            advance(path.name)
+
+        return simulate_campaign(n_runs, out_dir, fmt, seed, config, jobs, on_done=done)
 
 
 @dataclass
@@ -58,6 +65,8 @@ class DemoResult:
     n_labelled: int = 0
     report: Path | None = None
     skipped: tuple[SkippedRun, ...] = ()
+    fit_warnings: tuple[str, ...] = ()
+    """Why the fit's numbers may mean little (few runs per feature, ...), as ``workbench fit`` says."""
 
 
 def write_truth_labels(results: list[IngestResult], out: Path) -> int:
@@ -173,10 +182,13 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
     if state.get("fit_inputs") == inputs and state.get("model") == _file_hash(model_path):
         say(f"the model in {model_path} was fitted from these very runs and labels: kept")
         metrics: dict[str, Any] = state.get("metrics", {})
+        fit_warnings: list[str] = list(state.get("fit_warnings", []))
     else:
         say(f"fitting the pushability model into {model_path}")
-        metrics = fit_model(store_dir, ModelSetup(), model_path).evaluation.as_dict()
-        state = {"fit_inputs": inputs, "model": _file_hash(model_path), "metrics": metrics}
+        fit = fit_model(store_dir, ModelSetup(), model_path)
+        metrics, fit_warnings = fit.evaluation.as_dict(), list(fit.warnings)
+        state = {"fit_inputs": inputs, "model": _file_hash(model_path), "metrics": metrics,
+                 "fit_warnings": fit_warnings}
         write_json_atomic(out_dir / DEMO_STATE_FILE, state)
     stage_s["fit"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -204,4 +216,4 @@ def run_demo(n_runs: int, out_dir: Path, *, seed: int = 0, jobs: int = 2, fresh:
         "FROM runs r LEFT JOIN peak USING (run_id) LEFT JOIN target USING (run_id) "
         "ORDER BY run").to_pylist()
     return DemoResult(out_dir, bags, store_dir, results, stage_s, summary, model_path, metrics, n_labelled,
-                      report_file, skipped)
+                      report_file, skipped, tuple(fit_warnings))

@@ -115,11 +115,13 @@ def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = N
     A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
     (1 when no run could be replayed)."""
     from workbench.app.replay import ReplaySetup, run_replay
+    from workbench.cli.progress import feedback
 
     setup = ReplaySetup(runs=tuple(runs), params_file=params, truth=truth, jobs=jobs, calibrate=do_calibrate,
                         names=tuple(param or ()), held_out=tuple(held_out or ()),
                         held_out_cloud=held_out_cloud, out=out)
-    res = run_replay(store, setup)
+    with feedback(item_lines=True, err=json_out):  # a line per run (on stderr under --json)
+        res = run_replay(store, setup)
     if res.calibration is not None:
         _echo_calibration(res.calibration, json_out)
     else:

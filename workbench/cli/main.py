@@ -28,6 +28,7 @@ from workbench.cli.common import (
 )
 from workbench.cli.skipped import echo_skipped, skipped_status
 from workbench.core.errors import WorkbenchError
+from workbench.core.formats import suffix_help
 
 __all__ = ["app", "main"]
 
@@ -82,11 +83,13 @@ def ingest(
     """Read bags into the store: runs, topics, frames, wrench, tf, poses and a viewing copy of clouds."""
     from workbench.app.intake import ingest_inputs, load_ingest_setup
     from workbench.cli.output import status_line
+    from workbench.cli.progress import feedback
 
     setup = load_ingest_setup(config, topics=split_list(topics) if topics else None, profile=profile,
                               features=not no_features)
-    batch = ingest_inputs(paths, store, setup, force=force, jobs=jobs,
-                          on_result=lambda r: typer.echo(status_line(r)))
+    with feedback():
+        batch = ingest_inputs(paths, store, setup, force=force, jobs=jobs,
+                              on_result=lambda r: typer.echo(status_line(r)))
     damaged = f" ({batch.n_damaged} damaged, partly read)" if batch.n_damaged else ""
     typer.echo(f"{batch.n_stored} of {len(batch.results)} input(s) stored in {store}{damaged}")
     return exit_status(batch.outcome)
@@ -108,11 +111,13 @@ def features(
     A run whose features cannot be computed is a SKIPPED line (exit 3; 1 when every run failed)."""
     from workbench.app.perception import compute_features, load_perception_config, skipped_features
     from workbench.cli.output import feature_line
+    from workbench.cli.progress import feedback
 
     cfg = load_perception_config(config, profile)
     typer.echo(f"feature config {cfg.key}")
-    results = compute_features(store, cfg, split_list(runs_), force=force,
-                               on_result=lambda r: typer.echo(feature_line(r)))
+    with feedback():
+        results = compute_features(store, cfg, split_list(runs_), force=force,
+                                   on_result=lambda r: typer.echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
     return skipped_status(skipped, len(results) - len(skipped))
@@ -162,7 +167,7 @@ class OutFormat(enum.StrEnum):
 
 
 class FileFormat(enum.StrEnum):
-    """File formats of ``workbench export``."""
+    """File formats of ``workbench export`` (``--format``; without it the suffix of ``--out`` says)."""
 
     parquet = "parquet"
     csv = "csv"
@@ -192,18 +197,23 @@ def query(
 @app.command()
 def export(
     table: Annotated[str, typer.Argument(help="Table name, e.g. frames.")],
-    out: Annotated[Path, typer.Option("--out", help="Output file.")],
+    out: Annotated[Path, typer.Option("--out", help="Output file, in the format its suffix names "
+                                                    f"({suffix_help()}).")],
     store: StoreOpt = DEFAULT_STORE,
-    fmt: Annotated[FileFormat, typer.Option("--format", help="parquet, csv or json.")]
-    = FileFormat.parquet,
+    fmt: Annotated[FileFormat | None, typer.Option(
+        "--format", help="parquet, csv or json, whatever the suffix of --out (default: from the suffix).")]
+    = None,
     runs_: Annotated[list[str] | None, typer.Option("--runs", help=f"Only these runs' rows. {_RUNS_HELP}")]
     = None,
 ) -> int:
-    """Write one table of the store (or the rows of --runs) to a file."""
+    """Write one table of the store (or the rows of --runs) to a file: Parquet, CSV or a JSON array of
+    rows, as the suffix of --out (or --format) says."""
     from workbench.app.catalog import export_table
+    from workbench.core import format_for
 
-    n = export_table(store, table, fmt.value, out, runs=split_list(runs_))
-    typer.echo(f"wrote {n} rows of {table} to {out}")
+    kind = format_for(out, fmt.value if fmt else None)  # a usage error before anything is read
+    n = export_table(store, table, fmt.value if fmt else None, out, runs=split_list(runs_))
+    typer.echo(f"wrote {n} rows of {table} to {out} ({kind})")
     return EXIT_OK
 
 
@@ -229,10 +239,12 @@ def simulate(
     """Simulate a pushing campaign in MuJoCo and write it as real bags with ground-truth sidecars."""
     from workbench.app.simulate import load_sim_config
     from workbench.app.simulate import simulate as run_simulate
+    from workbench.cli.progress import feedback
 
     cfg = load_sim_config(config)
-    paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs,
-                         on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"))
+    with feedback():
+        paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs,
+                             on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"))
     typer.echo(f"wrote {len(paths)} bag(s) to {out}")
     return EXIT_OK
 
@@ -252,19 +264,25 @@ def demo(
     from workbench.app.outcome import ingest_outcome
     from workbench.app.simulate import run_demo
     from workbench.cli.output import demo_text, status_line
+    from workbench.cli.progress import feedback
 
-    res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh, on_stage=lambda s: typer.echo(f"== {s}"),
-                   on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"),
-                   on_result=lambda r: typer.echo(status_line(r)))
+    with feedback(item_lines=("report", "render")):  # the bags print their own lines
+        res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh,
+                       on_stage=lambda s: typer.echo(f"== {s}"),
+                       on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"),
+                       on_result=lambda r: typer.echo(status_line(r)))
     typer.echo(demo_text(res))
+    for line in res.fit_warnings:
+        echo_err(f"warning: {line}")
     echo_skipped(res.skipped)
     return exit_status(ingest_outcome(res.ingest_results, skipped=res.skipped, warnings_partial=True))
 
 
 def _register_commands() -> None:
-    from workbench.cli import cmd_check, cmd_config, cmd_label, cmd_model, cmd_replay, cmd_report
+    from workbench.cli import cmd_check, cmd_config, cmd_inspect, cmd_label, cmd_model, cmd_replay, cmd_report
 
     cmd_model.register(app)
+    cmd_inspect.register(app)
     cmd_check.register(app)
     cmd_report.register(app)
     cmd_replay.register(app)

@@ -78,6 +78,8 @@ def bag_text(bi: BagInfo) -> str:
         f"format:      {s.format} (storage {s.storage}, compression {s.compression})",
         f"size:        {s.size_bytes:,} bytes in {len(s.files)} file(s)",
         f"duration:    {bi.duration_s:.3f} s",
+        f"start:       {_time_text(bi.start_utc, s.start_ns)}",
+        f"end:         {_time_text(bi.end_utc, s.end_ns)}",
         f"messages:    {bi.n_messages}{announced}",
         f"health:      {bi.health}",
     ]
@@ -91,6 +93,11 @@ def bag_text(bi: BagInfo) -> str:
         conns = f"  {t.n_connections} connections" if t.n_connections > 1 else ""
         lines.append(f"  {t.topic:{width}}  {t.msgtype:{twidth}}  {t.n_messages:8d} msgs {rate}{conns}{note}")
     return "\n".join(lines) + "\n"
+
+
+def _time_text(utc: str | None, time_ns: int | None) -> str:
+    """``2023-11-14T22:13:20.000000000Z (1700000000000000000 ns)``, or ``-`` for a bag without times."""
+    return "-" if utc is None or time_ns is None else f"{utc} ({time_ns} ns)"
 
 
 def _num(value: float, fmt: str, unit: str = "") -> str:
@@ -108,6 +115,16 @@ def _metrics_text(m: Mapping[str, float]) -> str:
             f"accuracy {_num(m['accuracy'], '.2f')}  F1 {_num(m['f1'], '.2f')}")
 
 
+def _named_metrics_text(m: Mapping[str, float]) -> str:
+    """The metrics under their own names (README, "Metrics under their own names")."""
+    if "n_moved" not in m:
+        return ""
+    return (f"moved rocks ({_num(m['n_moved'], '.0f')} frames): R2 {_num(m['r2_moved'], '.3f')}  "
+            f"MAE {_num(m['mae_moved'], '.2f', 'N')}  RMSE {_num(m['rmse_moved'], '.2f', 'N')};  "
+            f"every frame: R2 {_num(m['r2_all'], '.3f')};  censored ({_num(m['n_censored'], '.0f')} "
+            f"held): R2 {_num(m['r2_censored'], '.3f')}  MAE {_num(m['mae_censored'], '.2f', 'N')}")
+
+
 def fit_text(res: FitResult) -> str:
     """The evaluation of ``workbench fit``: both splits, the CV, the coefficients, the model file.
     Metrics that are not available print as ``n/a``; the reasons, with every other warning, are the
@@ -118,6 +135,8 @@ def fit_text(res: FitResult) -> str:
     for kind, s in ev.splits.items():
         lines.append(f"  {kind:6} split: train {s.n_train} / test {s.n_test} rows, shared runs "
                      f"{s.shared_runs}; {_metrics_text(s.metrics)}")
+        if named := _named_metrics_text(s.metrics):
+            lines.append(f"           {named}")
     if ev.cv is not None:
         cv = ev.cv
         r2 = _num(cv.mean["r2"], ".3f")
@@ -128,6 +147,8 @@ def fit_text(res: FitResult) -> str:
         lines.append(f"  grouped {len(cv.folds)}-fold CV: R2 {r2}{spread}, MAE {mae}")
         if cv.pooled:
             lines.append(f"    pooled out-of-fold: {_metrics_text(cv.pooled)}")
+            if named := _named_metrics_text(cv.pooled):
+                lines.append(f"    pooled out-of-fold: {named}")
     for name, c in ev.coefficients.items():
         lines.append(f"  {name:12} {c.coef:+9.3f} +- {c.std:.3f} N/sd   ({c.coef_original:+.4g} +- "
                      f"{c.std_original:.3g} N per unit)   VIF {c.vif:.3g}")
