@@ -6,6 +6,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import typer
 from typer.testing import CliRunner
@@ -17,6 +18,7 @@ from workbench.app.ingest import ingest
 from workbench.app.perception import PerceptionConfig
 from workbench.app.replay import (
     CalibrationReport,
+    Ensemble,
     ReplayResult,
     ReplaySetup,
     calibrate_runs,
@@ -94,6 +96,74 @@ def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
     assert [o["run_id"] for o in objs] == ids
     for key in ("rmse_n", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log", "moved_sim"):
         assert key in objs[0]
+
+
+@pytest.mark.slow
+def test_an_ensemble_replay_stores_its_metrics_and_band_beside_the_single_twin(campaign: Path) -> None:
+    store = Store.open(campaign)
+    run = next(r.run_id for r in store.run_names() if "rock5" in r.name)  # 0.5 kg: about 0.6 s a twin
+    ens = Ensemble(3, seed=7)
+    first = replay_runs(campaign, [run], ReplayParams(), truth=True, ensemble=ens)[0]
+    again = replay_runs(campaign, [run], ReplayParams(), truth=True, ensemble=ens, write=False)[0]
+    assert first.status == "ok", first.message
+    assert first.ensemble is not None
+    assert again.ensemble is not None
+    assert first.ensemble.band_coverage == again.ensemble.band_coverage  # deterministic for a seed
+    key = replay_key(ReplayParams(), True, ens)
+    assert key.startswith(replay_key(ReplayParams(), True) + "-ens3-7-")
+    row = store.table("replays", [run], scope_key=key).to_pylist()[0]
+    assert row["ensemble_k"] == 3
+    assert row["ensemble_seed"] == 7
+    assert 0.0 <= row["band_coverage"] <= 1.0
+    assert row["band_width_n"] > 0
+    assert row["p_moved"] == 1.0
+    assert row["peak_crps_n"] >= 0
+    assert row["plateau_crps_n"] >= 0
+    assert row["nrmse_50ms"] == first.comparison.nrmse_50ms  # type: ignore[union-attr]
+    traces = store.table("replay_traces", [run], scope_key=key)
+    lo, mid, hi = (np.array(traces.column(c).to_pylist(), dtype=float)
+                   for c in ("f_q05_n", "f_q50_n", "f_q95_n"))
+    shared = ~np.isnan(lo)
+    assert shared.sum() > 0.9 * traces.num_rows
+    assert np.all(lo[shared] <= mid[shared])
+    assert np.all(mid[shared] <= hi[shared])
+    # a single twin's replay of the same run has no band
+    single = replay_runs(campaign, [run], ReplayParams(), truth=True)[0]
+    assert single.ensemble is None
+    plain = store.table("replay_traces", [run], scope_key=replay_key(ReplayParams(), True))
+    assert plain.column("f_q05_n").null_count == plain.num_rows
+    assert store.table("replays", [run], scope_key=replay_key(ReplayParams(), True)).column(
+        "ensemble_k").to_pylist() == [None]
+
+
+@pytest.mark.slow
+def test_cloud_twins_of_an_ensemble_start_within_the_perception_uncertainty(campaign: Path) -> None:
+    store = Store.open(campaign)
+    run = next(r.run_id for r in store.run_names() if "rock3" in r.name)  # 1.2 kg, seen by the camera
+    out = replay_runs(campaign, [run], ReplayParams(), ensemble=Ensemble(2), write=False)[0]
+    assert out.status == "ok", out.message
+    assert out.ensemble is not None
+    assert out.ensemble.k == 2
+    assert out.ensemble.p_moved in (0.0, 0.5, 1.0)
+
+
+def test_the_command_passes_the_ensemble_on(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[ReplaySetup] = []
+
+    def run(store: Path, setup: ReplaySetup) -> ReplayResult:
+        seen.append(setup)
+        return ReplayResult(())
+
+    monkeypatch.setattr(app_replay, "run_replay", run)
+    app = typer.Typer()
+    register(app)
+    app.command("noop")(lambda: None)
+    res = CliRunner().invoke(app, ["replay", "r1", "--truth", "--ensemble", "16", "--seed", "5", "--jobs",
+                                   "2"], standalone_mode=False)
+    assert res.exception is None, res.output
+    assert (seen[0].ensemble, seen[0].seed, seen[0].jobs) == (16, 5, 2)
+    bad = CliRunner().invoke(app, ["replay", "r1", "--ensemble", "1"], standalone_mode=False)
+    assert bad.exception is not None  # at least 2 twins
 
 
 def _calibration(tmp_path: Path) -> CalibrationReport:

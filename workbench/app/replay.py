@@ -29,13 +29,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from workbench.app.faults import RUN_FAULTS, SkippedRun, fault_reason, skipped_from
 from workbench.app.frames import load_target_points, transform_buffer
 from workbench.app.perception import PerceptionConfig
 from workbench.app.runloop import die_with_parent, run_each
-from workbench.core import ReplayError, WorkbenchError, config_to_dict
+from workbench.core import ReplayError, WorkbenchError, config_hash, config_to_dict
 from workbench.replay import (
+    NOMINAL_PRIORS,
     CalibrationResult,
     CalibrationStep,
     CloudView,
@@ -48,19 +50,37 @@ from workbench.replay import (
     mean_error,
     params_hash,
     replay_case,
+    replay_ensemble,
     write_params,
 )
 from workbench.sim import truth_height_map
 from workbench.store import Store, sql_string
 from workbench.twin import HeightMap
 
-__all__ = ["CalibrationReport", "ReplayResult", "ReplaySetup", "calibrate_runs", "load_case", "replay_key",
-           "replay_runs", "run_replay", "sidecar_path", "skipped_replays"]
+__all__ = ["CalibrationReport", "Ensemble", "ReplayResult", "ReplaySetup", "calibrate_runs", "load_case",
+           "replay_key", "replay_runs", "run_replay", "sidecar_path", "skipped_replays"]
 
 
-def replay_key(params: ReplayParams, truth: bool) -> str:
-    """Features-scope key of a replay's results."""
-    return params_hash(params) + ("-truth" if truth else "")
+def replay_key(params: ReplayParams, truth: bool, ensemble: Ensemble | None = None) -> str:
+    """Features-scope key of a replay's results: ``<params hash>[-truth]``, and for an ensemble
+    ``-ens<K>-<seed>-<6 hex of the priors>`` (an ensemble never replaces a single twin's results)."""
+    key = params_hash(params) + ("-truth" if truth else "")
+    if ensemble is not None:
+        key += f"-ens{ensemble.k}-{ensemble.seed}-{config_hash(NOMINAL_PRIORS)[:6]}"
+    return key
+
+
+@dataclass(frozen=True)
+class Ensemble:
+    """An ensemble replay: ``k`` twins per run drawn with ``seed`` from the nominal priors
+    (:data:`~workbench.replay.NOMINAL_PRIORS`)."""
+
+    k: int
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.k < 2:
+            raise ReplayError(f"an ensemble needs at least 2 twins (--ensemble); got {self.k}")
 
 
 def sidecar_path(source: Path) -> Path:
@@ -181,10 +201,38 @@ def _nan(x: float | None) -> float:
     return float("nan") if x is None else float(x)
 
 
-def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams) -> None:
+def _band_columns(outcome: ReplayOutcome) -> dict[str, Any]:
+    """The ``replay_traces`` band columns at the compared samples (null where there is no band)."""
+    c, e = outcome.comparison, outcome.ensemble
+    assert c is not None
+    if e is None:
+        return {"f_q05_n": None, "f_q50_n": None, "f_q95_n": None}
+    cols = {}
+    pos = np.clip(np.searchsorted(e.stamp_ns, c.stamp_ns), 0, max(e.stamp_ns.size - 1, 0))
+    hit = e.stamp_ns[pos] == c.stamp_ns if e.stamp_ns.size else np.zeros(c.stamp_ns.size, dtype=bool)
+    for name, values in (("f_q05_n", e.q05_n), ("f_q50_n", e.q50_n), ("f_q95_n", e.q95_n)):
+        cols[name] = pa.array(values[pos], mask=~hit, type=pa.float64())
+    return cols
+
+
+def _ensemble_columns(outcome: ReplayOutcome) -> dict[str, Any]:
+    e = outcome.ensemble
+    if e is None:
+        return dict.fromkeys(_ENSEMBLE_KEYS)
+    return {"ensemble_k": e.k, "ensemble_seed": e.seed, "band_coverage": e.band_coverage,
+            "band_width_n": e.band_width_n, "p_moved": e.p_moved, "peak_crps_n": e.peak_crps_n,
+            "plateau_crps_n": e.plateau_crps_n}
+
+
+_ENSEMBLE_KEYS = ("ensemble_k", "ensemble_seed", "band_coverage", "band_width_n", "p_moved", "peak_crps_n",
+                  "plateau_crps_n")
+
+
+def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams,
+                  ensemble: Ensemble | None = None) -> None:
     """Write one outcome's ``replays`` row and (when compared) its ``replay_traces``."""
     truth = outcome.source == "truth"
-    key = replay_key(params, truth)
+    key = replay_key(params, truth, ensemble)
     c = outcome.comparison
     row = {
         "params_hash": params_hash(params),
@@ -204,6 +252,7 @@ def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams) ->
         "mu": _nan(outcome.mu),
         "slope_rad": _nan(outcome.slope_rad),
         "seconds": float(outcome.seconds),
+        **_ensemble_columns(outcome),
     }
     with store.begin_run(outcome.run_id, scope_key=key, force=True) as writer:
         writer.append("replays", {k: [v] for k, v in row.items()})
@@ -217,9 +266,13 @@ def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams) ->
                     "f_sim_n": c.f_sim_n,
                     "fn_log_n": c.fn_log_n,
                     "fn_sim_n": c.fn_sim_n,
+                    **_band_columns(outcome),
                 },
             )
+        ens = {} if ensemble is None else {"ensemble": {"k": ensemble.k, "seed": ensemble.seed,
+                                                        "priors": config_to_dict(NOMINAL_PRIORS)}}
         writer.set_provenance(
+            **ens,
             replay_params=config_to_dict(params),
             twin_source=outcome.source,
             status=outcome.status,
@@ -229,18 +282,20 @@ def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams) ->
 
 
 def _replay_one(
-    store_root: str, run_id: str, params: ReplayParams, truth: bool, perception: PerceptionConfig, write: bool
+    store_root: str, run_id: str, params: ReplayParams, truth: bool, perception: PerceptionConfig,
+    write: bool, ensemble: Ensemble | None = None,
 ) -> ReplayOutcome:
     store = Store.open(Path(store_root))
     try:
         with store.snapshot():  # the run's queries share one connection
             case = load_case(store, run_id, truth, perception)
-        outcome = replay_case(case, params)
+        outcome = (replay_case(case, params) if ensemble is None
+                   else replay_ensemble(case, params, ensemble.k, seed=ensemble.seed))
     except RUN_FAULTS as err:
         outcome = _failed(run_id, truth, err)
     if write and store.has_run(run_id):
         try:
-            store_outcome(store, outcome, params)
+            store_outcome(store, outcome, params, ensemble)
         except RUN_FAULTS as err:
             outcome = _failed(run_id, truth, err, "its result could not be stored: ")
     return outcome
@@ -271,6 +326,7 @@ def replay_runs(
     perception: PerceptionConfig | None = None,
     write: bool = True,
     on_result: Callable[[ReplayOutcome], None] | None = None,
+    ensemble: Ensemble | None = None,
 ) -> list[ReplayOutcome]:
     """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
 
@@ -278,13 +334,15 @@ def replay_runs(
     :meth:`~workbench.store.Store.resolve_runs`, which raises for a name that matches no run or
     several). Never raises for a run that cannot be replayed: its outcome (and ``replays`` row) says
     why (a worker that died is a ``failed`` outcome too). Results come back in run order;
-    ``on_result`` sees each as it is ready.
+    ``on_result`` sees each as it is ready. With ``ensemble`` each run is replayed by that many twins
+    (:func:`~workbench.replay.replay_ensemble`; the runs, not the twins, go to the workers) and its
+    results are stored under their own key (:func:`replay_key`).
     """
     store = Store.open(store_root)
     ids = store.resolve_runs(run_ids) if run_ids else store.run_ids()
     names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_replay_one, str(store.root), params=params, truth=truth,
-                             perception=perception or PerceptionConfig(), write=write)
+                             perception=perception or PerceptionConfig(), write=write, ensemble=ensemble)
     return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn", progress="replay",
                     describe=lambda o: f"{names.get(o.run_id, o.run_id)} {o.status}",
                     on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "))
@@ -411,7 +469,8 @@ class ReplaySetup:
     (None: the nominal one), truth or cloud twins and the worker count. With ``calibrate`` the
     parameters ``names`` (default ``physics.mu_static``) are fitted to the runs instead, the fit is
     checked on the ``held_out`` runs (twins from the cloud with ``held_out_cloud``) and the
-    calibrated parameter file is written to ``out``."""
+    calibrated parameter file is written to ``out``. ``ensemble``: replay each run with that many
+    twins drawn with ``seed`` (not with ``calibrate``)."""
 
     runs: tuple[str, ...] = ()
     params_file: Path | None = None
@@ -422,6 +481,8 @@ class ReplaySetup:
     held_out: tuple[str, ...] = ()
     held_out_cloud: bool = False
     out: Path = Path("replay-calibrated.toml")
+    ensemble: int | None = None
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -446,9 +507,12 @@ def run_replay(store_root: Path, setup: ReplaySetup) -> ReplayResult:
     """``workbench replay``: replay ``setup.runs`` (:func:`replay_runs`) or, with
     ``setup.calibrate``, calibrate on them (:func:`calibrate_runs`)."""
     params = load_params(setup.params_file)
+    if setup.ensemble is not None and setup.calibrate:
+        raise ReplayError("--ensemble replays the runs; --calibrate fits single twins: use one of them")
     if not setup.calibrate:
+        ens = None if setup.ensemble is None else Ensemble(setup.ensemble, setup.seed)
         return ReplayResult(tuple(replay_runs(store_root, setup.runs, params, truth=setup.truth,
-                                              jobs=setup.jobs)))
+                                              jobs=setup.jobs, ensemble=ens)))
     report = calibrate_runs(store_root, setup.runs, params, setup.names or ("physics.mu_static",), setup.out,
                             held_out=setup.held_out, truth=setup.truth, jobs=setup.jobs,
                             held_out_truth=False if setup.held_out_cloud else None)

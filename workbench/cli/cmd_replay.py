@@ -39,6 +39,10 @@ HeldOutCloudOpt = Annotated[bool, typer.Option("--held-out-cloud", help=(
     "Build the held-out twins from the cloud even with --truth (calibrate on true geometry, check on "
     "perceived)."))]
 OutOpt = Annotated[Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")]
+EnsembleOpt = Annotated[int | None, typer.Option("--ensemble", min=2, help=(
+    "Replay each run with K twins drawn from the priors (friction, mass, the rock's initial pose) and "
+    "report the band's coverage of the log, p_moved and the CRPS of its peak and plateau."))]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the --ensemble draws.")]
 
 _TABLE_COLUMNS = ("run_id", "status", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log",
                   "moved_sim", "mass_kg")
@@ -69,7 +73,19 @@ def _row(o: Any) -> dict[str, Any]:
         "mu": _num(o.mu),
         "slope_rad": _num(o.slope_rad),
         "seconds": round(o.seconds, 3),
+        **_ensemble_row(o.ensemble),
     }
+
+
+def _ensemble_row(e: Any) -> dict[str, Any]:
+    if e is None:
+        return {}
+    return {"ensemble_k": e.k, "ensemble_seed": e.seed, "band_coverage": _num(e.band_coverage),
+            "band_width_n": _num(e.band_width_n), "p_moved": _num(e.p_moved),
+            "peak_crps_n": _num(e.peak_crps_n), "plateau_crps_n": _num(e.plateau_crps_n)}
+
+
+_ENSEMBLE_COLUMNS = ("band_coverage", "band_width_n", "p_moved")
 
 
 def _echo_outcomes(res: ReplayResult, json_out: bool) -> None:
@@ -80,7 +96,8 @@ def _echo_outcomes(res: ReplayResult, json_out: bool) -> None:
         return
     import pyarrow as pa
 
-    typer.echo(format_table(pa.Table.from_pylist([{k: r[k] for k in _TABLE_COLUMNS} for r in rows]), "table"))
+    cols = _TABLE_COLUMNS + (_ENSEMBLE_COLUMNS if any(o.ensemble for o in res.outcomes) else ())
+    typer.echo(format_table(pa.Table.from_pylist([{k: r.get(k) for k in cols} for r in rows]), "table"))
 
 
 def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
@@ -109,7 +126,8 @@ def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
 def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = None, truth: TruthOpt = False,
            jobs: JobsOpt = 1, json_out: JsonOpt = False, do_calibrate: CalibrateOpt = False,
            param: ParamOpt = None, held_out: HeldOutOpt = None, held_out_cloud: HeldOutCloudOpt = False,
-           out: OutOpt = Path("replay-calibrated.toml")) -> int:
+           out: OutOpt = Path("replay-calibrated.toml"), ensemble: EnsembleOpt = None,
+           seed: SeedOpt = 0) -> int:
     """Replay each run's logged push against a twin built from its point cloud (or its ground truth).
 
     A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
@@ -119,7 +137,7 @@ def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = N
 
     setup = ReplaySetup(runs=tuple(runs), params_file=params, truth=truth, jobs=jobs, calibrate=do_calibrate,
                         names=tuple(param or ()), held_out=tuple(held_out or ()),
-                        held_out_cloud=held_out_cloud, out=out)
+                        held_out_cloud=held_out_cloud, out=out, ensemble=ensemble, seed=seed)
     with feedback(item_lines=True, err=json_out):  # a line per run (on stderr under --json)
         res = run_replay(store, setup)
     if res.calibration is not None:

@@ -11,12 +11,17 @@ Library API (``workbench replay`` wraps it through :mod:`workbench.app.replay`):
 - :func:`compare_forces` -> :class:`ForceComparison`: tare, onset, lag, RMSE, peak, plateau;
 - :func:`replay_case` ``(ReplayCase, ReplayParams) -> ReplayOutcome``: one replay, never raising
   for a run it cannot replay;
+- :func:`replay_ensemble` ``(ReplayCase, ReplayParams, k, seed=...) -> ReplayOutcome``: K twins
+  drawn from :class:`EnsemblePriors` (:func:`draw_members`) sharing one compiled model; the
+  outcome's ``ensemble`` (:class:`EnsembleSummary`) holds the band, its coverage, ``p_moved`` and
+  the CRPS (:func:`crps`) of the logged peak and plateau;
 - :func:`calibrate` -> :class:`CalibrationResult`: bounded fit of chosen parameters.
 
 The twin itself (scene, rock, :class:`~workbench.twin.PushTwin`) is :mod:`workbench.twin`; a replay
 never imports the simulator.
 """
 
+from workbench.replay.band import BAND_QUANTILES, EnsembleSummary, crps, ensemble_summary, median_member
 from workbench.replay.calibrate import CalibrationResult, CalibrationStep, Evaluator, calibrate, mean_error
 from workbench.replay.command import (
     CommandSource,
@@ -31,12 +36,15 @@ from workbench.replay.compare import (
     plateau_force,
     tare_onset,
 )
+from workbench.replay.ensemble import Member, draw_members, member_rng, replay_ensemble
 from workbench.replay.params import (
     CALIBRATABLE,
     LEGACY_KEYS,
     NOMINAL_PHYSICS,
+    NOMINAL_PRIORS,
     NOMINAL_ROCK_MASSES,
     NOMINAL_SIZE_CLASSES,
+    EnsemblePriors,
     ReplayParams,
     SizeClass,
     calibration_names,
@@ -64,18 +72,23 @@ from workbench.replay.session import (
 )
 
 __all__ = [
+    "BAND_QUANTILES",
     "CALIBRATABLE",
     "LEGACY_KEYS",
     "NOMINAL_PHYSICS",
+    "NOMINAL_PRIORS",
     "NOMINAL_ROCK_MASSES",
     "NOMINAL_SIZE_CLASSES",
     "CalibrationResult",
     "CalibrationStep",
     "CloudView",
     "CommandSource",
+    "EnsemblePriors",
+    "EnsembleSummary",
     "Evaluator",
     "ForceComparison",
     "MassSource",
+    "Member",
     "PushCommand",
     "PushLog",
     "ReplayCase",
@@ -90,14 +103,20 @@ __all__ = [
     "calibration_names",
     "command_from_poses",
     "compare_forces",
+    "crps",
+    "draw_members",
+    "ensemble_summary",
     "fit_local_plane",
     "load_params",
     "mean_error",
+    "median_member",
+    "member_rng",
     "moving_average",
     "params_hash",
     "plateau_force",
     "predetermined_command",
     "replay_case",
+    "replay_ensemble",
     "rock_mass",
     "tare_onset",
     "twin_from_cloud",

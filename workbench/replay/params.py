@@ -40,8 +40,10 @@ __all__ = [
     "CALIBRATABLE",
     "LEGACY_KEYS",
     "NOMINAL_PHYSICS",
+    "NOMINAL_PRIORS",
     "NOMINAL_ROCK_MASSES",
     "NOMINAL_SIZE_CLASSES",
+    "EnsemblePriors",
     "ReplayParams",
     "SizeClass",
     "calibration_names",
@@ -231,6 +233,42 @@ class ReplayParams:
             arm=dataclasses.replace(self.arm, **groups["arm"]),
             **groups[""],
         )
+
+
+@dataclass(frozen=True)
+class EnsemblePriors:
+    """What an ensemble replay (``--ensemble K``) draws each twin's uncertain inputs from.
+
+    Friction: the static and kinetic coefficients are multiplied by one factor
+    ``exp(N(0, mu_sigma))`` (lognormal, median 1: the nominal or calibrated values; 0.12 is a 12 %
+    spread, the scatter of repeated friction measurements of one rock on one ground). Mass: a factor
+    ``exp(N(0, mass_sigma))`` for a weighed mass (label or truth sidecar: 10 %, a field scale and the
+    rock's wet or dry state) and ``exp(N(0, size_class_mass_sigma))`` for a mass guessed from the
+    volume's size class (30 %: the classes' masses are a factor 1.5 to 4 apart).
+
+    Initial pose. Cloud twin: the rock's centre is shifted in the ground plane by
+    ``N(0, cloud_position_sigma_m)`` per axis (TWIN.md: a hull of the visible points puts the centre
+    within about 2 cm; 1 cm is about a fifth of the 5 cm perception voxel) and turned about the
+    ground normal by ``N(0, cloud_yaw_sigma_rad)``, then settled. Truth twin: the sidecar stores the
+    simulator's pose to the last digit (JSON round-trips a float exactly), so what remains is the
+    solver's own uncertainty: ``truth_position_sigma_m`` (1 um) and ``truth_yaw_sigma_rad`` (1e-5 rad)
+    stand for the warm start and contact state a restart does not reproduce (issue 8: a twin started
+    1e-12 off drifts apart from a sliding push by 1 N within 2 s)."""
+
+    mu_sigma: float = 0.12
+    mass_sigma: float = 0.10
+    size_class_mass_sigma: float = 0.30
+    cloud_position_sigma_m: float = 0.01
+    cloud_yaw_sigma_rad: float = 0.10
+    truth_position_sigma_m: float = 1e-6
+    truth_yaw_sigma_rad: float = 1e-5
+
+    def __post_init__(self) -> None:
+        validate_dataclass(self, {f.name: _NONNEG for f in dataclasses.fields(self)}, prefix="ensemble.")
+
+
+NOMINAL_PRIORS = EnsemblePriors()
+"""The priors ``--ensemble`` uses (see :class:`EnsemblePriors` for each value's reason)."""
 
 
 def calibration_names(names: Iterable[str]) -> tuple[str, ...]:

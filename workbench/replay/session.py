@@ -11,7 +11,7 @@ replay; it returns a :class:`ReplayOutcome` whose ``status`` says why (``no_wren
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -19,13 +19,16 @@ import numpy as np
 import numpy.typing as npt
 
 from workbench.core import ReplayError, SimError
+from workbench.replay.band import EnsembleSummary
 from workbench.replay.command import PushCommand, command_from_poses, predetermined_command
 from workbench.replay.compare import ForceComparison, compare_forces, tare_onset
 from workbench.replay.params import ReplayParams
 from workbench.replay.scene import TwinSource, TwinSpec, twin_from_cloud, twin_from_truth
-from workbench.twin import HeightMap, PushTwin
+from workbench.twin import HeightMap, PushTrace, PushTwin
 
-__all__ = ["CloudView", "PushLog", "ReplayCase", "ReplayOutcome", "ReplayStatus", "build_twin", "replay_case"]
+__all__ = ["CloudView", "PushLog", "ReplayCase", "ReplayOutcome", "ReplayStatus", "build_twin",
+           "compare_push", "drive_push", "outcome_maker", "prepare_twin", "push_command", "replay_case",
+           "unsettled_message"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -78,7 +81,8 @@ class ReplayCase:
 @dataclass(frozen=True)
 class ReplayOutcome:
     """Result of :func:`replay_case`: status and message, the comparison (None unless ``ok``), the
-    twin's moved verdict and its parameters, and the wall time."""
+    twin's moved verdict and its parameters, and the wall time; an ensemble replay's ``ensemble``
+    summary (None for one twin), whose median member gives ``comparison`` and the moved verdict."""
 
     run_id: str
     source: TwinSource
@@ -95,6 +99,7 @@ class ReplayOutcome:
     command_source: str | None = None
     seconds: float = 0.0
     notes: tuple[str, ...] = field(default_factory=tuple)
+    ensemble: EnsembleSummary | None = None
 
 
 def build_twin(case: ReplayCase, params: ReplayParams) -> TwinSpec:
@@ -130,23 +135,21 @@ def _heading_in_world(spec: TwinSpec) -> float:
     return float(np.arctan2(fwd[1], fwd[0]))
 
 
-def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
-    """Replay one case with ``params``; deterministic for a given case and parameter set."""
-    t0 = time.perf_counter()
-    log = case.log
+def outcome_maker(case: ReplayCase, t0: float) -> Callable[..., ReplayOutcome]:
+    """``out(status, message, **fields)``: the case's outcome, timed from ``t0`` (perf_counter)."""
 
     def out(status: ReplayStatus, message: str, **kw: Any) -> ReplayOutcome:
-        return ReplayOutcome(
-            case.run_id,
-            case.source,
-            status,
-            message,
-            moved_log=log.moved,
-            seconds=time.perf_counter() - t0,
-            **kw,
-        )
+        return ReplayOutcome(case.run_id, case.source, status, message, moved_log=case.log.moved,
+                             seconds=time.perf_counter() - t0, **kw)
 
-    if log.wrench_ns.size < 10:
+    return out
+
+
+def prepare_twin(case: ReplayCase, params: ReplayParams, out: Callable[..., ReplayOutcome]
+                 ) -> tuple[TwinSpec, dict[str, Any]] | ReplayOutcome:
+    """The case's twin spec and the outcome fields it fixes, or the outcome saying why there is none
+    (``no_wrench``, ``no_target``, ``failed``)."""
+    if case.log.wrench_ns.size < 10:
         return out(
             "no_wrench",
             f"run {case.run_id}: no force-torque samples (no wrench topic); nothing to compare the twin with",
@@ -166,66 +169,73 @@ def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
         "mu": params.physics.mu_static,
         "slope_rad": spec.slope_rad,
     }
+    return spec, info
+
+
+def replay_case(case: ReplayCase, params: ReplayParams) -> ReplayOutcome:
+    """Replay one case with ``params``; deterministic for a given case and parameter set."""
+    out = outcome_maker(case, time.perf_counter())
+    log = case.log
+    prep = prepare_twin(case, params, out)
+    if isinstance(prep, ReplayOutcome):
+        return prep
+    spec, info = prep
     try:
         with PushTwin(spec.ground, spec.rock, params.physics, params.arm) as twin:
             twin.place_rock(spec.position_m, spec.quat_xyzw)
             # A truth twin starts from the simulator's settled pose; a cloud twin must come to rest.
             settle = twin.settle() if spec.source == "cloud" else None
             if settle is not None and not settle.settled:
-                return out(
-                    "unsettled",
-                    f"run {case.run_id}: the twin's rock did not come to rest within "
-                    f"{params.physics.settle_timeout_s} s ('replay.physics.settle_timeout_s'); its "
-                    "shape or ground is not stable",
-                    **info,
-                )
-            if (
-                log.pose_ns is not None
-                and log.pose_m is not None
-                and log.pose_quat_xyzw is not None
-                and log.pose_ns.size >= 2
-            ):
-                command = command_from_poses(
-                    log.pose_ns,
-                    log.pose_m,
-                    log.pose_quat_xyzw,
-                    spec.world_from_base,
-                    log.wrench_ns,
-                    log.force_n,
-                    params,
-                )
-            else:
-                command = predetermined_command(twin, spec.normal, _heading_in_world(spec), params)
-            twin.place_arm(command.frame)
-            start_pos, _ = twin.rock_pose()
-            trace = twin.push(command.targets_m, record_every=1)
-            end_pos, _ = twin.rock_pose()
+                return out("unsettled", unsettled_message(case, params), **info)
+            command = push_command(log, spec, twin, params)
+            trace, displacement = drive_push(twin, command)
     except SimError as err:
         return out("failed", f"run {case.run_id}: {err}", **info)
     info["command_source"] = command.source
-    displacement = float(np.linalg.norm(end_pos - start_pos))
+    moved = {"moved_sim": displacement > params.arm.moved_threshold_m, "displacement_m": displacement}
+    try:
+        comp = compare_push(log, command, trace, params)
+    except ReplayError as err:
+        return out("failed", f"run {case.run_id}: {err}", **moved, **info)
+    return out("ok", "", comparison=comp, **moved, **info)
+
+
+def unsettled_message(case: ReplayCase, params: ReplayParams) -> str:
+    """Why a cloud twin's rock was not replayed: it did not come to rest."""
+    return (f"run {case.run_id}: the twin's rock did not come to rest within "
+            f"{params.physics.settle_timeout_s} s ('replay.physics.settle_timeout_s'); its shape or "
+            "ground is not stable")
+
+
+def push_command(log: PushLog, spec: TwinSpec, twin: PushTwin, params: ReplayParams) -> PushCommand:
+    """The push to replay: rebuilt from the logged poses when there are any, else the predetermined
+    push placed by the twin's (settled) rock."""
+    if log.pose_ns is not None and log.pose_m is not None and log.pose_quat_xyzw is not None \
+            and log.pose_ns.size >= 2:
+        return command_from_poses(log.pose_ns, log.pose_m, log.pose_quat_xyzw, spec.world_from_base,
+                                  log.wrench_ns, log.force_n, params)
+    return predetermined_command(twin, spec.normal, _heading_in_world(spec), params)
+
+
+def drive_push(twin: PushTwin, command: PushCommand) -> tuple[PushTrace, float]:
+    """Place the arm and push; (the trace at every step, how far the rock's centre moved (m))."""
+    twin.place_arm(command.frame)
+    start_pos, _ = twin.rock_pose()
+    trace = twin.push(command.targets_m, record_every=1)
+    end_pos, _ = twin.rock_pose()
+    return trace, float(np.linalg.norm(end_pos - start_pos))
+
+
+def compare_push(
+    log: PushLog, command: PushCommand, trace: PushTrace, params: ReplayParams
+) -> ForceComparison:
+    """The twin's push-axis and normal force against the log's (raises :class:`ReplayError` when
+    they cannot be compared)."""
     sim_ns = command.start_ns + np.rint(trace.time_s * 1e9).astype(np.int64)
     sim_f = trace.force_n[:, [0, 2]]
-    log_f = log.force_n[:, [0, 2]]
-    try:
-        start_ns, start_sim = _windows(command, log, sim_ns, sim_f, params)
-        comp = compare_forces(log.wrench_ns, log_f, sim_ns, sim_f, start_ns, params, start_sim_ns=start_sim)
-    except ReplayError as err:
-        return out(
-            "failed",
-            f"run {case.run_id}: {err}",
-            moved_sim=displacement > params.arm.moved_threshold_m,
-            displacement_m=displacement,
-            **info,
-        )
-    return out(
-        "ok",
-        "",
-        comparison=comp,
-        moved_sim=displacement > params.arm.moved_threshold_m,
-        displacement_m=displacement,
-        **info,
-    )
+    start_ns, start_sim = _windows(command, log, sim_ns, sim_f, params)
+    return compare_forces(log.wrench_ns, log.force_n[:, [0, 2]], sim_ns, sim_f, start_ns, params,
+                          start_sim_ns=start_sim)
 
 
 def _windows(

@@ -12,6 +12,7 @@ one coefficient).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
@@ -127,6 +128,36 @@ class PushTwin:
         """Drop the model and data (MuJoCo frees them with the Python objects)."""
         self.model = None
         self.data = None
+
+    def reset(self) -> None:
+        """Back to the state just after construction (``mj_resetData``: time 0, no warm start, the
+        arm not placed): one compiled model serves several twins in turn (an ensemble's members)."""
+        self._mj.mj_resetData(self.model, self.data)
+        self.frame = None
+        self._sliding = False
+        self._set_mu(self.physics.mu_static)
+
+    def set_friction(self, mu_static: float, mu_kinetic: float) -> None:
+        """Use other rock-ground friction coefficients from now on (no recompiling: the pair's
+        friction is switched each step anyway)."""
+        self.physics = dataclasses.replace(self.physics, mu_static=float(mu_static),
+                                           mu_kinetic=float(mu_kinetic))
+        self._set_mu(self.physics.mu_kinetic if self._sliding else self.physics.mu_static)
+
+    def set_rock_mass(self, mass_kg: float) -> None:
+        """Give the rock another mass (the inertia scaled with it, the shape kept) on the compiled
+        model; ``mj_setConst`` then recomputes what the compiler derives from masses (the solver's
+        inverse weights, the mean inertia), so the twin behaves as one compiled with that mass."""
+        if not mass_kg > 0:
+            raise SimError(f"rock {self.rock.name!r}: mass must be positive; got {mass_kg}")
+        b = self._rock_body
+        ratio = float(mass_kg) / float(self.model.body_mass[b])
+        if ratio == 1.0:
+            return
+        self.model.body_mass[b] = float(mass_kg)
+        self.model.body_inertia[b] *= ratio
+        self._mj.mj_setConst(self.model, self.data)
+        self.rock = dataclasses.replace(self.rock, mass_kg=float(mass_kg))
 
     # -- rock -------------------------------------------------------------------------------------
     def _set_mu(self, mu: float) -> None:
