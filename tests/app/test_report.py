@@ -81,7 +81,7 @@ def test_theta_and_volume_csvs_hold_running_means_and_the_groups_mean_and_std(kn
     assert float(vol[1]["mean_m3"]) == pytest.approx(np.mean(r2), abs=1e-15)
 
 
-def test_the_vpp_csvs_count_classes_and_their_agreement_with_the_force_decision(known_store, tmp_path):
+def test_the_vpp_csvs_count_classes_and_their_agreement_with_the_true_outcome(known_store, tmp_path):
     result = make_report(known_store, tmp_path / "out", fmt="html")
     counts = {(r["terrain"], r["rock"]): r for r in read_csv(tmp_path / "out/data/vpp__vpp_counts.csv")}
     assert (counts["flat", "r2"]["S"], counts["flat", "r2"]["P"], counts["flat", "r2"]["O"]) == (
@@ -91,14 +91,15 @@ def test_the_vpp_csvs_count_classes_and_their_agreement_with_the_force_decision(
     )
     assert counts["flat", "r1"]["P"] == "8"
     agree = {
-        (r["vpp_class"], r["force_decision"]): int(r["n_frames"])
+        (r["vpp_class"], r["outcome"]): int(r["n_frames"])
         for r in read_csv(tmp_path / "out/data/vpp__vpp_agreement.csv")
     }
-    # valid runs with a push: a, b, d, e (P, pushable), c (S, 25 N: not pushable), g (P, 30 N: not pushable)
-    assert agree["P", "pushable"] == 16
-    assert agree["S", "not_pushable"] == 4
-    assert agree["P", "not_pushable"] == 4
+    # no outcome label nor truth: the push detector's guess, moved for every valid run (a, b, c, d, e, g)
+    assert agree["P", "moved"] == 20  # a, b, d, e, g
+    assert agree["S", "moved"] == 4  # c: a false static
+    assert agree["P", "not_moved"] == 0
     assert result.context.section("vpp").facts["agreement"] == pytest.approx(20 / 24)
+    assert "the push detector's guess for 6 run(s)" in result.context.section("vpp").caption
 
 
 def test_the_coefficient_csv_holds_the_model_files_coefficients(known_store, tmp_path):

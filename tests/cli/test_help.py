@@ -114,6 +114,9 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         # no --model: the store's latest registered model (app.model.resolve_model)
         ("predict", "--model"): ["the store's latest model"],
         ("report", "--model"): ["the store's latest model"],
+        # evaluate: the latest model of --model-store, which is the evaluated store unless given
+        ("evaluate", "--model"): ["its latest model"],
+        ("evaluate", "--model-store"): ["--store"],
         ("report", "--out"): ["reports/<store name>/"],
         ("replay", "--param"): ["physics.mu_static"],  # app.replay.run_replay's literal
     }
@@ -136,6 +139,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("label serve", "--host"): ["this machine only", default_of(serve_labels, "host")],
         ("replay", "--jobs"): [ReplaySetup().jobs],
         ("replay", "--out"): [ReplaySetup().out],
+        ("replay", "--seed"): [ReplaySetup().seed],
     }
     # fit writes no file unless --out (the model is registered in the store); predict, report and the
     # dataset and export formats have no default value, their help says what is used instead

@@ -8,9 +8,11 @@ import math
 from typing import Any, ClassVar
 
 import numpy as np
+import pyarrow as pa
 
 from workbench.report import (
     DataTable,
+    DependencyInputs,
     ReportContext,
     Section,
     campaign_section,
@@ -48,11 +50,19 @@ def _runs(rng: np.random.Generator) -> list[dict[str, Any]]:
 
 
 class _Model:
-    """What the dependency section reads of a model."""
+    """What the dependency section reads of a model: its coefficients, and a linear prediction of
+    about the demo's size (volume dominates) with a 2.5 N predictive std."""
 
     model_id = "5e1f2d3c4b5a6978"
     estimator = "censored_bayes"
-    run_ids = tuple(range(87))
+    run_ids: tuple[str, ...] = ()
+    delta_n = DELTA_N
+    features = ("cx", "cy", "volume_m3", "shape_score", "theta_rad", "g")
+    slopes = np.array([1.5, -37.0, 6300.0, -8.7, 10.4, 1.0])
+
+    def predict(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return -16.4 + x @ self.slopes, np.full(x.shape[0], 2.5)
+
     metrics: ClassVar[dict[str, Any]] = {
         "n_runs": 87,
         "n_rows": 1784,
@@ -110,6 +120,22 @@ def _quality(rng: np.random.Generator, runs: list[dict[str, Any]]) -> Section:
     )
 
 
+def _frames(rng: np.random.Generator, runs: list[dict[str, Any]]) -> pa.Table:
+    """The dataset table of the valid runs: FRAMES frames each, the robot approaching from 2.8 to
+    0.8 m ahead, volume and theta as the demo perceives them."""
+    rows = []
+    for r in (r for r in runs if r["valid"]):
+        slope = {"downhill": 1.35, "flat": 1.5708, "uphill": 1.79}[r["terrain"]]
+        rows += [{"run_id": r["run_id"], "topic": "/camera/points", "frame_index": j,
+                  "stamp_ns": 1_700_000_000_000_000_000 + j * 200_000_000, "cx": 2.8 - 0.1 * j,
+                  "cy": rng.normal(0.0, 0.005),
+                  "volume_m3": TRUE_VOLUME_M3[r["rock"]] * rng.lognormal(0.2, 0.25),
+                  "shape_score": rng.uniform(0.05, 0.18), "theta_rad": rng.normal(slope, 0.05),
+                  "g": rng.uniform(0.2, 0.4), "terrain": r["terrain"], "rock": r["rock"],
+                  "outcome": r["outcome"], "f_max_n": r["f_max_n"]} for j in range(FRAMES)]
+    return pa.Table.from_pylist(rows)
+
+
 def demo_like_context() -> ReportContext:
     """The demo-sized context (deterministic)."""
     rng = np.random.default_rng(0)
@@ -152,10 +178,13 @@ def demo_like_context() -> ReportContext:
     samples = {r["run_id"]: [{"stamp_ns": i * 10_000_000, "f_log_n": min(i / 20, 1) * r["f_max_n"],
                               "f_sim_n": min(i / 22, 1) * r["f_max_n"]} for i in range(300)]
                for r in runs[:12]}
+    model = _Model()
+    model.run_ids = tuple(r["run_id"] for r in runs if r["valid"])[:87]
+    dependency = DependencyInputs(_frames(rng, runs), tuple(r["run_id"] for r in runs), names)
     sections = (
         campaign_section(by, status, health, configs, "feedfacefeedface"),
         force_section(runs, True, frames, "0123456789abcdef", DELTA_N),
-        dependency_section(_Model()),  # type: ignore[arg-type]
+        dependency_section(model, inputs=dependency, delta_n=DELTA_N),  # type: ignore[arg-type]
         slope_section(targets_theta, True, "feedfacefeedface"),
         volume_section(targets_volume, True, "feedfacefeedface", TRUE_VOLUME_M3),
         traces_section([r["run_id"] for r in runs], traces, trace_points=400, max_traces=12, names=names),

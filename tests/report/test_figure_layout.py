@@ -135,7 +135,8 @@ def drawn_figures(request: pytest.FixtureRequest) -> list[tuple[ReportFigure, Re
 
 def test_the_demo_sized_context_draws_every_figure_of_the_report(demo_figures) -> None:
     assert {f.name for f, _ in demo_figures} == {
-        "campaign_runs", "force_by_terrain_rock", "coefficients", "dependency_graph", "theta_by_terrain",
+        "campaign_runs", "force_by_terrain_rock", "coefficients", "feature_effects",
+        "prediction_along_approach", "theta_by_terrain",
         "volume_by_rock", "force_traces", "quality_run", "quality_random", "vpp_classes", "replay_traces"}
 
 

@@ -135,17 +135,24 @@ def test_the_perception_sections_say_what_is_missing():
     assert "target obstacle" in str(slope_section([], True, "fh").missing)
 
 
-def test_the_vpp_section_counts_agreement_with_each_valid_runs_force_decision():
+def test_the_vpp_section_scores_each_valid_runs_frames_against_its_true_outcome():
     counts = [{"terrain": "flat", "rock": "r1", "n_runs": 2, "S": 1, "P": 4, "O": 0}]
-    per_run = [{"run_id": "a", "vpp_class": "P", "n": 3},  # 10 N: pushable, agrees
-               {"run_id": "c", "vpp_class": "S", "n": 1},  # 25 N: not pushable, agrees
-               {"run_id": "c", "vpp_class": "P", "n": 1},  # disagrees
+    outcomes = {"a": "moved", "b": None, "c": "not_moved", "d": "moved"}
+    runs = [{**r, "outcome": outcomes.get(r["run_id"]), "outcome_source": "truth"} for r in RUNS]
+    per_run = [{"run_id": "a", "vpp_class": "P", "n": 3},  # moved: agrees
+               {"run_id": "c", "vpp_class": "S", "n": 1},  # held: agrees
+               {"run_id": "c", "vpp_class": "P", "n": 1},  # held: a false pushable
+               {"run_id": "b", "vpp_class": "S", "n": 2},  # no outcome: not scored
                {"run_id": "d", "vpp_class": "P", "n": 5}]  # invalid run: not counted
-    s = vpp_section(counts, per_run, RUNS, "fh", 20.0)
-    agree = {(r["vpp_class"], r["force_decision"]): r["n_frames"] for r in s.table("vpp_agreement").records()}
-    assert (agree["P", "pushable"], agree["S", "not_pushable"], agree["P", "not_pushable"]) == (3, 1, 1)
+    s = vpp_section(counts, per_run, runs, "fh", 20.0)
+    agree = {(r["vpp_class"], r["outcome"]): r["n_frames"] for r in s.table("vpp_agreement").records()}
+    assert (agree["P", "moved"], agree["S", "not_moved"], agree["P", "not_moved"], agree["S", "unknown"]) == (
+        3, 1, 1, 2)
     assert s.facts["agreement"] == pytest.approx(4 / 5)
+    assert s.facts["n_false_pushable"] == 1
     assert "in 5 frames of 2 runs" in s.caption
+    assert "the simulator's truth sidecars for 2 run(s)" in s.caption
+    assert "no outcome for 1 run(s)" in s.caption
     assert vpp_section([], [], [], "fh", 20.0).missing == "no target obstacle in the selected runs"
 
 

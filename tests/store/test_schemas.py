@@ -34,13 +34,18 @@ CONTRACT = {
     "predictions": "run_id stamp_ns frame_index topic obstacle f_pred_n f_std_n p_pushable delta_n vpp_class "
                    "decision",
     "replays": "run_id params_hash twin_source status message rmse_n rmse_50ms_n nrmse nrmse_50ms "
-               "peak_error_n plateau_error_n lag_s moved_log moved_sim",
-    "replay_traces": "run_id params_hash stamp_ns f_log_n f_sim_n fn_log_n fn_sim_n",
+               "peak_error_n plateau_error_n lag_s moved_log moved_sim mass_kg mu slope_rad seconds "
+               "ensemble_k ensemble_seed band_coverage band_width_n p_moved peak_crps_n plateau_crps_n",
+    "replay_traces": "run_id params_hash stamp_ns f_log_n f_sim_n fn_log_n fn_sim_n f_q05_n f_q50_n f_q95_n",
     "models": "model_id created_ns fitted_ns estimator target features n_runs n_rows data_hash config_hash "
               "features_hash push_hash",
+    "evaluations": "model_id evaluated_ns model_store model_file estimator features_hash push_hash n_runs "
+                   "n_rows n_shared_runs r2 mae_n rmse_n r2_moved mae_moved_n rmse_moved_n n_moved r2_all "
+                   "r2_censored mae_censored_n rmse_censored_n n_censored coverage_68 coverage_95 accuracy "
+                   "f1",
 }
 FEATURE_TABLES = {"obstacles", "target_points", "push_events", "predictions", "replays", "replay_traces"}
-STORE_TABLES = {"models"}  # one row file per entry under <root>/<table>/, not per run
+STORE_TABLES = {"models", "evaluations"}  # one row file per entry under <root>/<table>/, not per run
 
 
 def test_the_committed_schema_files_are_generated_from_the_code(tmp_path):

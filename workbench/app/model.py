@@ -14,6 +14,10 @@
 * :func:`predict`: ingest new bags if given, with the features and push events the model needs (its
   feature config), compute the features of named runs that lack them, then score every frame's
   target obstacle of the runs and store the predictions under the model's id.
+* :func:`evaluate`: score a model (often fitted on another store) on the labelled runs of a store,
+  with the model's feature and push configs (features computed where the store lacks them), under
+  the metric names of ``fit`` over every frame and per run, and record it in that store's
+  ``evaluations`` table (one row per model, the latest evaluation wins).
 
 One run's failure costs that run only: a run whose push detection or scoring raises is left out,
 named with the reason in the result's ``skipped`` (and in the model file's ``skipped_runs``).
@@ -27,7 +31,7 @@ import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Final, cast
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -73,9 +77,9 @@ from workbench.core import (
 from workbench.features import PushConfig
 from workbench.store import STORE_FILE, TABLES, ModelEntry, Store, sql_list
 
-__all__ = ["DatasetResult", "FitResult", "ModelSetup", "PredictResult", "collinearity_note",
-           "fit_model", "load_model_configs", "make_dataset", "predict", "prepare_dataset", "resolve_model",
-           "skipped_dataset_runs"]
+__all__ = ["DatasetResult", "EvaluateResult", "FitResult", "ModelSetup", "PredictResult", "collinearity_note",
+           "evaluate", "fit_model", "load_model_configs", "make_dataset", "predict", "prepare_dataset",
+           "resolve_model", "skipped_dataset_runs"]
 
 
 @dataclass(frozen=True)
@@ -478,3 +482,229 @@ def _unscored(store: Store, model: PushabilityModel, run_ids: Sequence[str]) -> 
 
 def _empty_predictions() -> pa.Table:
     return TABLES["predictions"].empty()
+
+
+# ---------------------------------------------------------------------------------------- evaluate
+
+_EVAL_METRICS: Final = ("r2", "mae", "rmse", "r2_moved", "mae_moved", "rmse_moved", "n_moved", "r2_all",
+                        "r2_censored", "mae_censored", "rmse_censored", "n_censored", "coverage_68",
+                        "coverage_95", "accuracy", "f1")
+"""The metrics ``workbench evaluate`` reports, under the names ``workbench fit`` gives them."""
+_EVAL_COLUMNS: Final = {"mae": "mae_n", "rmse": "rmse_n", "mae_moved": "mae_moved_n",
+                        "rmse_moved": "rmse_moved_n", "mae_censored": "mae_censored_n",
+                        "rmse_censored": "rmse_censored_n"}
+"""Metric name -> its column of the ``evaluations`` table (where the unit is in the column's name)."""
+
+
+@dataclass(frozen=True)
+class EvaluateResult:
+    """A model scored on the labelled runs of a store (``workbench evaluate``).
+
+    ``metrics``: every frame of ``dataset`` (the store's runs with a valid label, a target obstacle
+    and a push, under the model's feature and push configs) scored as ``fit`` scores a test split
+    (:func:`~workbench.analysis.score`), ``unavailable`` saying why any is NaN; ``run_metrics``: the
+    same with one row per run (the median prediction of its frames against its f_max), whose rows
+    are ``per_run``; ``in_campaign``: the model file's own figures (its splits and pooled CV), to
+    compare with; ``model_store``: the store the model was fitted on (None when its file is not in
+    a store); ``computed_features``: runs whose features under the model's config were computed
+    first; ``notes``: what the numbers mean less for (runs the model was trained on)."""
+
+    model: PushabilityModel
+    model_path: Path
+    model_store: Path | None
+    store: Path
+    dataset: Dataset
+    metrics: Mapping[str, float]
+    unavailable: Mapping[str, str]
+    run_metrics: Mapping[str, float]
+    run_unavailable: Mapping[str, str]
+    per_run: tuple[Mapping[str, Any], ...]
+    n_rows: int
+    in_campaign: Mapping[str, Mapping[str, Any]]
+    n_shared_runs: int
+    evaluated_ns: int = 0
+    computed_features: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    skipped: tuple[SkippedRun, ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (JSON, NaN as None): the model and stores, counts, the metrics at the top level
+        (keys of ``fit``), ``runs`` (the per-run metrics), ``per_run`` rows, ``in_campaign``, notes,
+        the runs the dataset left out (``dropped``, by reason) and the runs skipped."""
+        head = {
+            "model_id": self.model.model_id, "model": str(self.model_path),
+            "model_store": None if self.model_store is None else str(self.model_store),
+            "store": str(self.store), "evaluated_ns": self.evaluated_ns, "estimator": self.model.estimator,
+            "features_hash": self.model.features_hash, "push_hash": self.model.push_hash,
+            "n_runs": self.dataset.n_runs, "n_rows": self.n_rows, "n_shared_runs": self.n_shared_runs,
+            "dropped": {k: list(v) for k, v in self.dataset.dropped.items() if v}}
+        return cast("dict[str, Any]", _plain({
+            **head, **{k: self.metrics[k] for k in _EVAL_METRICS}, "unavailable": dict(self.unavailable),
+            "runs": {k: self.run_metrics[k] for k in _EVAL_METRICS},
+            "runs_unavailable": dict(self.run_unavailable), "per_run": [dict(r) for r in self.per_run],
+            "in_campaign": {k: dict(v) for k, v in self.in_campaign.items()},
+            "computed_features": list(self.computed_features), "notes": list(self.notes),
+            "skipped": [s.as_dict() for s in self.skipped]}))
+
+
+def evaluate(store_root: Path, model: Path | str | None = None, *, model_store: Path | None = None,
+             config: Path | None = None) -> EvaluateResult:
+    """Score ``model`` on the labelled runs of the store at ``store_root`` and record the result in
+    its ``evaluations`` table (replacing an earlier evaluation of the same model).
+
+    ``model``: a model file, or a registered id (prefix) of the store ``model_store`` (default: the
+    evaluated store); None: the latest model of ``model_store``. The dataset is built with the
+    model's feature config (``features_hash``) and push config; runs without features under that
+    config get them computed from their bags when the feature config is known (recorded by the
+    model or its store, else ``[features]``/``[frames]`` of ``config``), and an
+    :class:`AnalysisError` says what to run when no run has them and they cannot be computed. Every
+    frame is predicted and scored as ``fit`` scores a test split; a run the push detector or the
+    feature computation fails on is skipped."""
+    root = Path(store_root)
+    source_root = Path(model_store) if model_store is not None else root
+    if model is None and model_store is None and (root / STORE_FILE).is_file() \
+            and Store.open(root, readonly=True).models.latest() is None:
+        raise AnalysisError(f"no model in the store at {root} to evaluate; name one with --model FILE, or "
+                            "--model ID --model-store STORE (the store it was fitted on)")
+    fitted, path = resolve_model(source_root, model)
+    fitted_on = _model_home(path)
+    if not (root / STORE_FILE).is_file():
+        raise AnalysisError(f"there is no store at {root} to evaluate {fitted.model_id} on; pass --store")
+    perception, push = _model_stages(fitted, fitted_on or source_root, config)
+    store = Store.open(root)
+    computed, failed = _evaluation_features(store, fitted, perception)
+    push_failed = {s.run_id: f"push detection failed: {s.reason}"
+                   for s in skipped_pushes(compute_push_events(root, push))}
+    dataset = build_dataset(Store.open(root, readonly=True),
+                            DatasetConfig(features_hash=fitted.features_hash, push=push),
+                            failed={**failed, **push_failed})
+    scored = _score_dataset(fitted, dataset)
+    shared = sorted(set(dataset.run_ids) & set(fitted.run_ids))
+    notes = _model_notes(fitted)
+    if shared:
+        notes.append(f"{len(shared)} of the {dataset.n_runs} runs scored are runs the model was trained on: "
+                     "these figures are in-sample, not a campaign it was not fitted on")
+    result = EvaluateResult(fitted, path, fitted_on, store.root, dataset, *scored,
+                            in_campaign=_in_campaign(fitted.metrics), n_shared_runs=len(shared),
+                            computed_features=computed, notes=tuple(notes),
+                            skipped=skipped_dataset_runs(dataset, "evaluate"))
+    evaluated = store.evaluations.record(_evaluation_row(result))
+    return replace(result, evaluated_ns=evaluated)
+
+
+def _model_home(path: Path) -> Path | None:
+    """The store whose ``models/`` folder holds the model file ``path`` (None when it is not in one)."""
+    folder = Path(path).expanduser().resolve().parent
+    return folder.parent if folder.name == "models" and (folder.parent / STORE_FILE).is_file() else None
+
+
+def _evaluation_features(store: Store, model: PushabilityModel, perception: PerceptionConfig
+                         ) -> tuple[tuple[str, ...], dict[str, str]]:
+    """Compute the features under the model's config of the runs that lack them, when that config is
+    known; the runs computed and those that failed (with the reason). An :class:`AnalysisError`
+    when no run has them and they cannot be computed here."""
+    runs = store.run_ids()
+    have = set(store.run_ids(model.features_hash))
+    missing = [r for r in runs if r not in have]
+    if not missing:
+        return (), {}
+    if perception.key != model.features_hash:
+        if have:
+            return (), {}  # the runs with features are scored; dataset.dropped names the others
+        present = store.query("SELECT DISTINCT config_hash FROM obstacles ORDER BY 1").column(0).to_pylist()
+        raise AnalysisError(
+            f"the store at {store.root} has no features under the model's feature config "
+            f"{model.features_hash} (it has: {', '.join(map(str, present)) or 'none'}), and neither the "
+            "model nor its store records that config, so they cannot be computed here; compute them with "
+            f"'workbench features --store {store.root} --config FILE' (the [features] and [frames] the model "
+            "was fitted with) or give that FILE to evaluate with --config")
+    failed = _missing_features(store, perception, missing)
+    return tuple(r for r in missing if r not in failed), failed
+
+
+def _score_dataset(model: PushabilityModel, dataset: Dataset) -> tuple[
+        dict[str, float], dict[str, str], dict[str, float], dict[str, str], tuple[dict[str, Any], ...], int]:
+    """Every usable frame of ``dataset`` predicted by ``model`` and scored as ``fit`` scores a test
+    split, then one row per run (median prediction); the metrics, their reasons, the run metrics,
+    theirs, the per-run rows and the number of frames scored."""
+    import numpy as np
+
+    from workbench.analysis import metric_reasons, p_pushable, score
+
+    data = matrices(dataset.table, model.features, model.target)
+    if data.x.shape[0] == 0:
+        raise AnalysisError(f"no frame of the {dataset.n_runs} run(s) has every feature of the model "
+                            f"({', '.join(model.features)}) as a number; nothing to score")
+    cfg = FitConfig(delta_n=model.delta_n, p_min=model.p_min)
+    held = np.zeros(data.y.size, dtype=bool) if data.censored is None else data.censored
+    mean, std = model.predict(data.x)
+    metrics = score(data.y, mean, std, cfg, held)
+    p = p_pushable(mean, std, model.delta_n)
+    table = dataset.table.filter(pa.array(data.kept))
+    ids = table.column("run_id").to_pylist()
+    rows = []
+    for g in np.unique(data.groups):
+        mine = data.groups == g
+        i = int(np.flatnonzero(mine)[0])
+        f_pred = float(np.median(mean[mine]))
+        rows.append({"run_id": ids[i], "terrain": table.column("terrain")[i].as_py(),
+                     "rock": table.column("rock")[i].as_py(), "outcome": table.column("outcome")[i].as_py(),
+                     "held": bool(held[i]), "f_max_n": float(data.y[i]), "f_pred_n": f_pred,
+                     "f_std_n": float(np.median(std[mine])), "error_n": float(data.y[i]) - f_pred,
+                     "p_pushable": float(np.median(p[mine])), "n_frames": int(mine.sum())})
+    rows.sort(key=lambda r: str(r["run_id"]))
+    ry = np.array([r["f_max_n"] for r in rows])
+    rm = np.array([r["f_pred_n"] for r in rows])
+    rc = np.array([r["held"] for r in rows], dtype=bool)
+    run_metrics = score(ry, rm, np.array([r["f_std_n"] for r in rows]), cfg, rc)
+    return (metrics, metric_reasons(metrics, data.y, mean, held), run_metrics,
+            metric_reasons(run_metrics, ry, rm, rc), tuple(rows), int(data.y.size))
+
+
+def _in_campaign(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """The model file's own figures (each split's test side, the pooled out-of-fold CV) under the
+    names :data:`_EVAL_METRICS`, to set beside an evaluation."""
+    out: dict[str, dict[str, Any]] = {}
+    splits = metrics.get("splits")
+    for kind, split in (splits.items() if isinstance(splits, Mapping) else ()):
+        if isinstance(split, Mapping):
+            out[f"{kind}_split"] = {k: split.get(k) for k in _EVAL_METRICS}
+    cv = metrics.get("cv")
+    pooled = cv.get("pooled") if isinstance(cv, Mapping) else None
+    if isinstance(pooled, Mapping) and pooled:
+        out["cv_pooled"] = {k: pooled.get(k) for k in _EVAL_METRICS}
+    return out
+
+
+def _evaluation_row(res: EvaluateResult) -> dict[str, Any]:
+    """The evaluation's row of the ``evaluations`` table (the log fills in ``evaluated_ns``)."""
+    def num(v: Any) -> float:
+        return float(v) if isinstance(v, int | float) else math.nan
+
+    m, r = res.metrics, res.run_metrics
+    row: dict[str, Any] = {
+        "model_id": res.model.model_id,
+        "model_store": "" if res.model_store is None else str(res.model_store),
+        "model_file": str(Path(res.model_path).expanduser().resolve()), "estimator": res.model.estimator,
+        "features_hash": res.model.features_hash, "push_hash": res.model.push_hash,
+        "n_runs": res.dataset.n_runs, "n_rows": res.n_rows, "n_shared_runs": res.n_shared_runs,
+        "run_r2_moved": num(r["r2_moved"]), "run_mae_moved_n": num(r["mae_moved"]),
+        "metrics_json": _json_text({k: v for k, v in res.as_dict().items() if k != "evaluated_ns"}),
+        "workbench_version": str(package_versions().get("workbench", "")),
+    }
+    for k in _EVAL_METRICS:
+        row[_EVAL_COLUMNS.get(k, k)] = int(m[k]) if k.startswith("n_") else num(m[k])
+    return row
+
+
+def _plain(v: Any) -> Any:
+    """``v`` with NaN and infinities as None, numpy scalars as Python numbers (JSON-ready)."""
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, str | bytes):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v

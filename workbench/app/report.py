@@ -36,11 +36,13 @@ from workbench.report import (
     campaign_section,
     choose_replays,
     choose_trace_runs,
+    claims_section,
     dependency_section,
     empty_section,
     failed_section,
     find_skipped,
     force_section,
+    generalisation_section,
     merge_skipped,
     quality_section,
     render_report,
@@ -146,16 +148,23 @@ class _Env:
     features_hash: str | None
     skipped: dict[SkipKey, str] = field(default_factory=dict)
     _f_max: list[dict[str, Any]] | None = None
+    _outcomes: list[dict[str, Any]] | None = None
 
     def skip(self, run_id: str, stage: str, reason: str) -> None:
         """Record that ``stage`` left ``run_id`` out (the first reason per run and stage is kept)."""
         self.skipped.setdefault((run_id, stage), reason)
 
     def run_f_max(self) -> list[dict[str, Any]]:
-        """Each selected run's f_max and labels (read once: the force and VPP sections use it)."""
+        """Each selected run's f_max and labels (read once)."""
         if self._f_max is None:
             self._f_max = data.run_f_max(self.con, self.push_hash)
         return self._f_max
+
+    def run_outcomes(self) -> list[dict[str, Any]]:
+        """Each selected run's true outcome and f_max (read once: the VPP and claims sections use it)."""
+        if self._outcomes is None:
+            self._outcomes = data.run_outcomes(self.con, self.push_hash)
+        return self._outcomes
 
 
 def build_context(
@@ -262,7 +271,17 @@ def _force(env: _Env) -> Section:
 
 
 def _dependency(env: _Env) -> Section:
-    return dependency_section(env.model, env.model_problem)
+    if env.model is None:
+        return dependency_section(None, env.model_problem)
+    problem = None
+    try:
+        inputs = data.dependency_inputs(env.con, env.store, env.model, env.run_ids)
+    except AnalysisError as err:
+        inputs, problem = None, f"the model's dataset could not be rebuilt on the selected runs ({err})"
+    if inputs is None and problem is None:
+        problem = "the model's push config does not reproduce its push hash; refit it with this workbench"
+    return dependency_section(env.model, env.model_problem, inputs, delta_n=env.delta_n,
+                              inputs_problem=problem)
 
 
 def _perception(env: _Env, column: str, key: str) -> tuple[list[dict[str, Any]], bool]:
@@ -315,6 +334,10 @@ def _quality(env: _Env) -> Section:
                            calibration_min_n=env.cfg.calibration_min_n, model_problem=env.model_problem)
 
 
+def _generalisation(env: _Env) -> Section:
+    return generalisation_section(env.store.evaluations.table().to_pylist())
+
+
 def _vpp(env: _Env) -> Section:
     if env.features_hash is None:
         return vpp_section((), (), (), None, env.delta_n)
@@ -322,7 +345,14 @@ def _vpp(env: _Env) -> Section:
     if not counts:
         return vpp_section(counts, (), (), env.features_hash, env.delta_n)
     per_run = data.vpp_per_run(env.con, env.features_hash)
-    return vpp_section(counts, per_run, env.run_f_max(), env.features_hash, env.delta_n)
+    return vpp_section(counts, per_run, env.run_outcomes(), env.features_hash, env.delta_n)
+
+
+def _claims(env: _Env) -> Section:
+    inputs = data.claims_inputs(env.con, env.store, env.model, env.run_ids, env.features_hash,
+                                env.run_outcomes())
+    seed = inputs.model.fit.seed if inputs.model is not None else 0
+    return claims_section(inputs, delta_n=env.delta_n, seed=seed)
 
 
 def _replay(env: _Env) -> Section:
@@ -343,6 +373,8 @@ _BUILDERS: Final[Mapping[str, Callable[[_Env], Section]]] = {
     "volume": _volume,
     "traces": _traces,
     "quality": _quality,
+    "generalisation": _generalisation,
     "vpp": _vpp,
+    "claims": _claims,
     "replay": _replay,
 }

@@ -7,15 +7,16 @@ Every value put into the SQL goes through :func:`~workbench.store.sql_string` /
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
-from workbench.analysis import PushabilityModel, build_dataset, resolve_features_hash
+from workbench.analysis import DEFAULT_FEATURES, PushabilityModel, build_dataset, resolve_features_hash
 from workbench.app.model import ModelSetup
 from workbench.core import AnalysisError, UsageError, WorkbenchError, config_from_mapping, config_hash
-from workbench.report import QualityInputs, StageOutputs
+from workbench.report import ClaimsInputs, DependencyInputs, QualityInputs, StageOutputs
 from workbench.store import RUN_NAMES_VIEW, Store, sql_list, sql_string
 
 if TYPE_CHECKING:
@@ -23,6 +24,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "campaign_rows",
+    "claims_inputs",
+    "dependency_inputs",
     "features_hash",
     "force_samples",
     "has_labels",
@@ -35,6 +38,7 @@ __all__ = [
     "run_f_max",
     "run_frames",
     "run_names",
+    "run_outcomes",
     "run_totals",
     "runs_with_events",
     "select_runs",
@@ -188,27 +192,83 @@ def target_rows(con: duckdb.DuckDBPyConnection, features: str, column: str, key:
         ORDER BY l.{key}, r.start_ns, t.run_id, t.topic, t.frame_index""")
 
 
+def _truth(source_path: str) -> dict[str, Any] | None:
+    """The simulator's truth sidecar (``<name>.truth.json`` beside the bag) of a run's source as a
+    dict; None when there is none or it cannot be read (field data has none)."""
+    import json
+    from pathlib import Path
+
+    from workbench.analysis import truth_sidecar
+    from workbench.sim import truth_path
+
+    source = Path(source_path)
+    path = truth_sidecar(source_path) or truth_path(source.parent, source.name.split(".")[0])
+    try:
+        doc = json.loads(path.read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
 def rock_true_volumes(con: duckdb.DuckDBPyConnection) -> dict[str, float]:
     """Rock label -> its true volume (m³, the median over its runs) from the simulator's truth
     sidecars (``<name>.truth.json`` beside each bag) of the valid selected runs with a rock label;
     rocks without any readable sidecar are left out (field data has none)."""
-    import json
-    from pathlib import Path
-
-    from workbench.sim import truth_path
-
     found: dict[str, list[float]] = {}
     for r in rows(con, f"""SELECT r.source_path, l.rock FROM runs r JOIN labels l USING (run_id)
             WHERE r.{SEL} AND l.valid AND l.rock IS NOT NULL ORDER BY r.run_id"""):
-        source = Path(str(r["source_path"]))
+        truth = _truth(str(r["source_path"]))
         try:
-            truth = json.loads(truth_path(source.parent, source.name.split(".")[0]).read_text("utf-8"))
-            volume = float(truth["volume_m3"])
-        except (OSError, ValueError, TypeError, KeyError):
+            volume = float(truth["volume_m3"]) if truth is not None else math.nan
+        except (ValueError, TypeError, KeyError):
             continue
         if np.isfinite(volume) and volume > 0:
             found.setdefault(str(r["rock"]), []).append(volume)
     return {rock: float(np.median(v)) for rock, v in found.items()}
+
+
+_OUTCOMES: Final = ("moved", "not_moved")
+
+
+def run_outcomes(con: duckdb.DuckDBPyConnection, push: str | None) -> Rows:
+    """Each selected run's true outcome, as the dataset resolves it: the outcome label (the demo
+    imports it from the simulator's truth), else the simulator's truth sidecar beside the bag, else
+    the push detector's guess under ``push`` (``moved`` when any push looked moved, ``not_moved``
+    when one was held at the limit). Rows: ``run_id``, ``name``, ``terrain``, ``rock``, ``valid``,
+    ``outcome`` (``moved``, ``not_moved`` or None), ``outcome_source`` (``labels``, ``truth``,
+    ``push_guess`` or None), ``label_author`` (who set the label), ``f_max_n`` (None without a
+    push under ``push``), in run order."""
+    push_sql = sql_string(push or "")
+    found = rows(con, f"""WITH g AS (
+            SELECT e.run_id, max(e.f_max_n) AS f_max_n,
+                   CASE WHEN bool_or(e.outcome_guess = 'moved') THEN 'moved'
+                        WHEN bool_or(e.outcome_guess = 'not_moved') THEN 'not_moved' END AS guess
+            FROM push_events e LEFT JOIN labels l USING (run_id)
+            WHERE e.{SEL} AND e.config_hash = {push_sql}
+              AND (l.window_start_ns IS NULL OR e.peak_ns >= l.window_start_ns)
+              AND (l.window_end_ns IS NULL OR e.peak_ns <= l.window_end_ns)
+            GROUP BY e.run_id)
+        SELECT r.run_id, n.name, r.source_path, l.terrain, l.rock, coalesce(l.valid, true) AS valid,
+               l.outcome AS label_outcome, l.author AS label_author, g.guess, g.f_max_n
+        FROM runs r LEFT JOIN labels l USING (run_id) LEFT JOIN {RUN_NAMES_VIEW} n USING (run_id)
+        LEFT JOIN g USING (run_id) WHERE r.{SEL} ORDER BY r.run_id""")
+    out: Rows = []
+    for r in found:
+        outcome, source = None, None
+        if r["label_outcome"] in _OUTCOMES:
+            outcome, source = r["label_outcome"], "labels"
+        else:
+            truth = _truth(str(r["source_path"]))
+            moved = truth.get("moved") if truth is not None else None
+            if isinstance(moved, bool):
+                outcome, source = ("moved" if moved else "not_moved"), "truth"
+            elif r["guess"] in _OUTCOMES:
+                outcome, source = r["guess"], "push_guess"
+        out.append({"run_id": r["run_id"], "name": r["name"], "terrain": r["terrain"], "rock": r["rock"],
+                    "valid": bool(r["valid"]), "outcome": outcome, "outcome_source": source,
+                    "label_author": r["label_author"] if source == "labels" else None,
+                    "f_max_n": r["f_max_n"]})
+    return out
 
 
 def vpp_rows(con: duckdb.DuckDBPyConnection, features: str) -> Rows:
@@ -292,6 +352,37 @@ def quality_inputs(store: Store, model: PushabilityModel, run_ids: Sequence[str]
     return QualityInputs(setup.model, dataset.table, dataset.n_runs)
 
 
+def claims_inputs(
+    con: duckdb.DuckDBPyConnection, store: Store, model: PushabilityModel | None, run_ids: Sequence[str],
+    features: str | None, runs: Rows,
+) -> ClaimsInputs:
+    """What the claims section tests (see :class:`~workbench.report.ClaimsInputs`): the target
+    obstacle's θ by terrain and volume by rock under ``features``, the rocks' true volumes, ``runs``
+    (each run's f_max and true outcome: :func:`run_outcomes`), and the dataset the models are refitted on: the
+    model's (its dataset and fit configs; a model other than ``censored_bayes`` gives way to the
+    default model on the default features), else the default configs'. When the dataset cannot be
+    built, ``model_problem`` says why."""
+    import dataclasses
+
+    theta = target_rows(con, features, "theta_rad", "terrain") if features is not None else []
+    volume = target_rows(con, features, "volume_m3", "rock") if features is not None else []
+    truth = rock_true_volumes(con) if volume else {}
+    setup = ModelSetup()
+    if model is not None:
+        setup = config_from_mapping(ModelSetup, dict(model.config), where="the model file's config")
+        if config_hash(setup.dataset.push) != model.push_hash:
+            return ClaimsInputs(theta, volume, truth, runs, None, "the model's push config does not "
+                                "reproduce its push hash; refit the model with this workbench")
+    fit = setup.model
+    if fit.estimator != "censored_bayes":
+        fit = dataclasses.replace(fit, estimator="censored_bayes", features=DEFAULT_FEATURES)
+    try:
+        dataset = build_dataset(store, setup.dataset, run_ids=tuple(run_ids))
+    except AnalysisError as err:
+        return ClaimsInputs(theta, volume, truth, runs, None, f"no dataset to fit the models on ({err})")
+    return ClaimsInputs(theta, volume, truth, runs, QualityInputs(fit, dataset.table, dataset.n_runs))
+
+
 def stage_outputs(
     con: duckdb.DuckDBPyConnection, store: Store, model: PushabilityModel | None, push: str | None,
     features: str | None,
@@ -315,3 +406,17 @@ def stage_outputs(
     except (WorkbenchError, duckdb.Error):
         pass  # a store without one of these tables has nothing of that stage (or later ones) to report
     return StageOutputs(**found)
+
+
+def dependency_inputs(
+    con: duckdb.DuckDBPyConnection, store: Store, model: PushabilityModel, run_ids: Sequence[str]
+) -> DependencyInputs | None:
+    """The model's dataset (as :func:`quality_inputs` rebuilds it) on the selected ``run_ids`` and
+    the model's training runs that are in the store (the effects' range comes from these), with the
+    selected runs' bag names; None when the model's push config does not reproduce its push hash."""
+    in_store = {str(r[0]) for r in con.execute("SELECT run_id FROM runs").fetchall()}
+    ids = sorted(set(run_ids) | (set(model.run_ids) & in_store))
+    inputs = quality_inputs(store, model, ids)
+    if inputs is None:
+        return None
+    return DependencyInputs(inputs.table, tuple(run_ids), run_names(con, run_ids))

@@ -1,4 +1,5 @@
-"""Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``, ``models``.
+"""Commands of the learning stage: ``push-events``, ``dataset``, ``fit``, ``predict``, ``evaluate``,
+``models``.
 
 Each is parameters -> config -> an ``app`` use case -> printed result and exit status; the use
 cases (and with them scikit-learn and the analysis layer) are imported inside the commands. A run
@@ -9,7 +10,9 @@ features, metrics not available) is a ``warning: ...`` line each on standard err
 
 ``fit`` registers the model in the store (``models/``, the ``models`` table; ``--out`` writes a copy
 too); ``predict`` and ``report`` use the store's latest model unless ``--model`` names a file or a
-registered id (prefix); ``models`` lists the registry.
+registered id (prefix); ``models`` lists the registry. ``evaluate`` scores a model (by default the
+latest of ``--model-store``, the evaluated store unless given) on another store's labelled runs and
+records it in that store's ``evaluations`` table.
 """
 
 from __future__ import annotations
@@ -190,6 +193,38 @@ def predict(
     return skipped_status(res.skipped, len(res.run_ids))
 
 
+def evaluate(
+    store: StoreOpt = DEFAULT_STORE,
+    model: Annotated[str | None, typer.Option(
+        "--model", metavar="<model>", help="A model file, or the id (or a unique id prefix) of a model of "
+        "--model-store (default: its latest model).")] = None,
+    model_store: Annotated[Path | None, typer.Option(
+        "--model-store", metavar="<path>", help="The store the model was fitted on, where --model ids are "
+        "looked up (default: --store).")] = None,
+    config: Annotated[Path | None, typer.Option(
+        "--config", help="TOML config: [features] and [frames] when neither the model nor its store records "
+        "its feature config.")] = None,
+    json_out: JsonOpt = False,
+) -> int:
+    """Score a model on the labelled runs of --store (a campaign it was not fitted on): every frame
+    predicted with the model's feature and push configs, the metrics of 'workbench fit' under their
+    own names, per run too; recorded in the store's evaluations table for the report.
+
+    Runs without features under the model's feature config get them computed from their bags."""
+    from workbench.app.model import evaluate as run_evaluate
+    from workbench.cli.output import echo_json, evaluate_text
+
+    res = run_evaluate(store, model, model_store=model_store, config=config)
+    for note in res.notes:
+        echo_err(f"note: {note}")
+    if json_out:
+        echo_json(res.as_dict())
+    else:
+        typer.echo(evaluate_text(res))
+    echo_skipped(res.skipped)
+    return skipped_status(res.skipped)
+
+
 def _registered_text(res: FitResult, store: Path) -> str:
     import time
 
@@ -222,9 +257,10 @@ def models(
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``push-events``, ``dataset``, ``fit``, ``predict`` and ``models`` to ``app``."""
+    """Add ``push-events``, ``dataset``, ``fit``, ``predict``, ``evaluate`` and ``models`` to ``app``."""
     app.command("push-events")(push_events)
     app.command("dataset")(dataset)
     app.command("fit")(fit)
     app.command("predict")(predict)
+    app.command("evaluate")(evaluate)
     app.command("models")(models)

@@ -19,13 +19,13 @@ from workbench.cli.common import format_table
 if TYPE_CHECKING:
     from workbench.app.info import BagInfo
     from workbench.app.ingest import IngestResult
-    from workbench.app.model import FitResult
+    from workbench.app.model import EvaluateResult, FitResult
     from workbench.app.perception import FeatureRunResult
     from workbench.app.report import ReportResult
     from workbench.app.simulate import DemoResult
 
-__all__ = ["bag_text", "demo_text", "echo_json", "feature_line", "fit_text", "format_rows", "report_text",
-           "status_line"]
+__all__ = ["bag_text", "demo_text", "echo_json", "evaluate_text", "feature_line", "fit_text", "format_rows",
+           "report_text", "status_line"]
 
 _STATUS_LABELS = {"ingested": "ok", "exists": "exists", "damaged": "DAMAGED", "failed": "FAILED"}
 _DEMO_METRICS = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", "f1")
@@ -195,4 +195,48 @@ def demo_text(res: DemoResult) -> str:
               f"Store: {res.store}  (try: workbench query \"SELECT * FROM runs\" --store {res.store})"]
     if res.report is not None:
         lines.append(f"Report: open {res.report}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------- evaluate
+
+_PER_RUN_COLUMNS = ("run_id", "terrain", "rock", "outcome", "f_max_n", "f_pred_n", "f_std_n", "error_n",
+                    "p_pushable", "n_frames")
+
+
+def _run_metrics_text(r: Mapping[str, float]) -> str:
+    return (f"R2 moved {_num(r['r2_moved'], '.3f')}  MAE moved {_num(r['mae_moved'], '.2f', 'N')}  "
+            f"RMSE moved {_num(r['rmse_moved'], '.2f', 'N')};  R2 censored {_num(r['r2_censored'], '.3f')}  "
+            f"MAE censored {_num(r['mae_censored'], '.2f', 'N')};  accuracy {_num(r['accuracy'], '.2f')}")
+
+
+def evaluate_text(res: EvaluateResult) -> str:
+    """What ``workbench evaluate`` measured: one row per run (median prediction against f_max), then
+    every frame's metrics under their own names, the per-run metrics, the model file's in-campaign
+    figures to compare with, and where the evaluation was recorded."""
+    m, r = res.metrics, res.run_metrics
+    fitted = f"fitted on {res.model_store}" if res.model_store is not None else f"file {res.model_path}"
+    rows = [{k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items() if k in _PER_RUN_COLUMNS}
+            for row in res.per_run]
+    lines = [format_rows(rows), "",
+             f"{res.model.estimator} model {res.model.model_id} ({fitted}) on {res.n_rows} frames of "
+             f"{res.dataset.n_runs} runs of {res.store}",
+             f"  every frame: {_metrics_text(m)}",
+             f"               {_named_metrics_text(m)}",
+             f"  per run (its frames' median prediction; {_num(r['n_moved'], '.0f')} moved, "
+             f"{_num(r['n_censored'], '.0f')} held): {_run_metrics_text(r)}"]
+    for name, ref in res.in_campaign.items():
+        shown = [("R2 moved", "r2_moved", ".3f", ""), ("MAE moved", "mae_moved", ".2f", "N"),
+                 ("R2 censored", "r2_censored", ".3f", ""), ("coverage 95", "coverage_95", ".2f", ""),
+                 ("accuracy", "accuracy", ".2f", "")]
+        text = "  ".join(f"{label} {_num(ref.get(k, math.nan), fmt, unit)}" for label, k, fmt, unit in shown)
+        lines.append(f"  in campaign ({name.replace('_', ' ')}, from the model file): {text}")
+    for key, why in res.unavailable.items():
+        if key in ("r2_moved", "r2_censored", "r2_all", "mae_moved"):
+            lines.append(f"  {key} n/a: {why}")
+    if res.computed_features:
+        lines.append(f"  features under {res.model.features_hash} computed first for "
+                     f"{len(res.computed_features)} run(s)")
+    lines.append(f"recorded in the evaluations table of {res.store} (the report's Generalisation section; "
+                 "'workbench query \"SELECT * FROM evaluations\"')")
     return "\n".join(lines)

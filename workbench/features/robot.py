@@ -40,6 +40,15 @@ class RobotProfile:
     ``F / (mu g)`` on flat ground; with rock density ``rho`` and a rock filling ``box_fill_ratio`` of
     its bounding box (0.52 for an ellipsoid) that is a bounding box of ``F / (mu g rho fill)`` m^3.
     ``friction_coefficient`` and ``rock_density_kg_m3`` describe the expected terrain and rocks.
+
+    ``friction_coefficient`` (mu, default 0.6) is this profile's assumption for dry rock on
+    compacted ground, not a measured value; the simulator's terrain uses static 0.4 and kinetic 0.3
+    (``[sim.physics] mu_static`` / ``mu_kinetic``, :class:`~workbench.twin.PhysicsConfig`), so on
+    simulated campaigns the default profile expects 1.5 times the friction there is and its VPP
+    capability constant is 2/3 of what the simulated arm can push (0.0025 m^3 of box instead of
+    0.0038). Every field is set in the ``[features.robot]`` section of the TOML config (e.g.
+    ``friction_coefficient = 0.4`` to match the simulator); like every feature parameter it changes
+    the feature config hash, so ``workbench features`` recomputes the obstacles under it.
     """
 
     name: str = "go2-d1"

@@ -11,8 +11,11 @@ and writes ``report.html`` (self-contained, inline SVG), ``report.pdf`` (vector,
     files = render_report(context, Path("reports/demo"), "both")
 """
 
+from workbench.report.claims import STUDY_FEATURES, ClaimsInputs, claims_section
 from workbench.report.context import SECTION_TITLES, Cell, DataTable, ReportContext, Section, format_number
+from workbench.report.dependency import DependencyInputs
 from workbench.report.figures import ReportFigure, section_figures
+from workbench.report.generalisation import NO_EVALUATIONS, generalisation_section
 from workbench.report.quality import QualityInputs, quality_section
 from workbench.report.render import FORMATS, ReportFiles, ReportFormat, render_report
 from workbench.report.sections import (
@@ -45,14 +48,18 @@ from workbench.report.traces import (
 
 __all__ = [
     "FORMATS",
+    "NO_EVALUATIONS",
     "NO_FEATURES",
     "NO_LABELS",
     "NO_MODEL",
     "NO_PUSH",
     "OKABE_ITO",
     "SECTION_TITLES",
+    "STUDY_FEATURES",
     "Cell",
+    "ClaimsInputs",
     "DataTable",
+    "DependencyInputs",
     "QualityInputs",
     "ReportContext",
     "ReportFigure",
@@ -66,12 +73,14 @@ __all__ = [
     "campaign_section",
     "choose_replays",
     "choose_trace_runs",
+    "claims_section",
     "dependency_section",
     "empty_section",
     "failed_section",
     "find_skipped",
     "force_section",
     "format_number",
+    "generalisation_section",
     "merge_skipped",
     "quality_section",
     "render_report",

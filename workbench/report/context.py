@@ -29,7 +29,9 @@ SECTION_TITLES: Final[Mapping[str, str]] = {
     "volume": "Volume estimation by rock",
     "traces": "Force traces",
     "quality": "Model quality",
+    "generalisation": "Generalisation",
     "vpp": "VPP classes",
+    "claims": "The study’s claims, tested",
     "replay": "Replay",
 }
 """Section keys in report order and their headings."""

@@ -14,7 +14,10 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
+from workbench.report.claims import claims_figures
 from workbench.report.context import DataTable, Section, format_number
+from workbench.report.dependency import approach_figure, effect_figure
+from workbench.report.generalisation import generalisation_figures
 from workbench.report.style import NEGATIVE, POSITIVE, colour, report_style
 
 if TYPE_CHECKING:
@@ -175,7 +178,21 @@ def _force(section: Section) -> list[ReportFigure]:
 
 
 def _dependency(section: Section) -> list[ReportFigure]:
-    t = section.table("coefficients")
+    out = []
+    if any(t.name == "coefficients" for t in section.tables):
+        out.append(ReportFigure("coefficients", "Standardised coefficients with posterior std",
+                                _coefficients(section.table("coefficients"))))
+    effects = effect_figure(section)
+    if effects is not None:
+        out.append(ReportFigure("feature_effects", "Effect of each feature on the predicted force", effects))
+    approach = approach_figure(section)
+    if approach is not None:
+        out.append(ReportFigure("prediction_along_approach",
+                                "Predicted force frame by frame along the approach", approach))
+    return out
+
+
+def _coefficients(t: DataTable) -> Figure:
     names = [str(v) for v in t.column("feature")]
     coef = np.array(t.floats("coef"))
     std = np.array(t.floats("std"))
@@ -193,41 +210,7 @@ def _dependency(section: Section) -> list[ReportFigure]:
     ax.set_xlabel("standardised coefficient (N per feature std), ± posterior std")
     ax.set_ylabel("feature")
     ax.set_title("Model coefficients (blue: raises force, vermillion: lowers it)")
-
-    fig2 = _new(7.0, max(3.0, 0.36 * len(names) + 1.0))
-    ax2 = fig2.subplots()
-    ax2.set_axis_off()
-    biggest = float(np.nanmax(np.abs(coef))) if coef.size and np.isfinite(coef).any() else 1.0
-    biggest = biggest or 1.0
-    ys = np.linspace(1.0, 0.0, len(names)) if len(names) > 1 else np.array([0.5])
-    target = (0.85, 0.5)
-    for name, c, yy in zip(names, coef, ys, strict=True):
-        w = 0.5 + 6.0 * abs(c) / biggest if math.isfinite(c) else 0.5
-        ax2.plot(
-            [0.22, target[0] - 0.05],
-            [yy, target[1]],
-            color=POSITIVE if c >= 0 else NEGATIVE,
-            linewidth=w,
-            alpha=0.85,
-            solid_capstyle="round",
-        )
-        ax2.text(0.2, yy, f"{name} ({c:+.2f})", ha="right", va="center", fontsize=9)
-    ax2.text(
-        target[0],
-        target[1],
-        "predicted\nf_max (N)",
-        ha="left",
-        va="center",
-        fontsize=10,
-        bbox={"boxstyle": "round", "facecolor": "#EEEEEE", "edgecolor": "black"},
-    )
-    ax2.set_xlim(-0.25, 1.1)
-    ax2.set_ylim(-0.08, 1.08)
-    ax2.set_title("Dependency graph: edge width |coefficient|, colour sign (blue +, vermillion −)")
-    return [
-        ReportFigure("coefficients", "Standardised coefficients with posterior std", fig1),
-        ReportFigure("dependency_graph", "Features → predicted force", fig2),
-    ]
+    return fig1
 
 
 def _running(
@@ -514,31 +497,31 @@ def _vpp(section: Section) -> list[ReportFigure]:
     ax1.legend(title="VPP class", loc="upper left", bbox_to_anchor=(1.0, 1.0))
     agree = section.table("vpp_agreement").records()
     classes = ("S", "P", "O")
-    decisions = ("pushable", "not_pushable")
-    mat = np.zeros((3, 2))
+    outcomes = [o for o in ("moved", "not_moved", "unknown") if any(r["outcome"] == o for r in agree)]
+    mat = np.zeros((3, len(outcomes)))
     for r in agree:
-        if r["vpp_class"] in classes and r["force_decision"] in decisions:
-            mat[classes.index(str(r["vpp_class"])), decisions.index(str(r["force_decision"]))] = _f(
-                r["n_frames"]
-            )
+        if r["vpp_class"] in classes and r["outcome"] in outcomes:
+            mat[classes.index(str(r["vpp_class"])), outcomes.index(str(r["outcome"]))] = _f(r["n_frames"])
     ax2.imshow(mat, cmap="Blues", aspect="auto")
     ax2.grid(visible=False)
     for i in range(3):
-        for j in range(2):
+        for j, o in enumerate(outcomes):
+            wrong = o != "unknown" and (classes[i] == "S") == (o == "moved")
             ax2.text(
                 j,
                 i,
-                f"{int(mat[i, j])}",
+                f"{int(mat[i, j])}" + ("\n(wrong)" if wrong and mat[i, j] else ""),
                 ha="center",
                 va="center",
+                fontsize=8,
                 color="white" if mat[i, j] > mat.max() / 2 else "black",
             )
-    ax2.set_xticks([0, 1], ["pushable", "not pushable"])
+    ax2.set_xticks(range(len(outcomes)), [{"not_moved": "held"}.get(o, o) for o in outcomes])
     ax2.set_yticks([0, 1, 2], list(classes))
-    ax2.set_xlabel("force decision (f_max vs δ)")
+    ax2.set_xlabel("true outcome of the run")
     ax2.set_ylabel("VPP class (frames)")
-    ax2.set_title("VPP vs force")
-    return [ReportFigure("vpp_classes", "VPP classes and agreement with the force decision", fig)]
+    ax2.set_title("VPP vs outcome")
+    return [ReportFigure("vpp_classes", "VPP classes and agreement with the true outcome", fig)]
 
 
 def _replay(section: Section) -> list[ReportFigure]:
@@ -572,7 +555,9 @@ _FIGURES: Final[Mapping[str, Callable[[Section], list[ReportFigure]]]] = {
     "volume": _volume,
     "traces": _traces,
     "quality": _quality,
+    "generalisation": generalisation_figures,
     "vpp": _vpp,
+    "claims": claims_figures,
     "replay": _replay,
 }
 

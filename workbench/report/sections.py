@@ -17,6 +17,7 @@ import numpy as np
 
 from workbench.analysis import VIF_COLLINEAR, PushabilityModel
 from workbench.report.context import DataTable, Section, format_number
+from workbench.report.dependency import DependencyInputs, dependency_tables
 
 __all__ = [
     "NO_FEATURES",
@@ -32,6 +33,7 @@ __all__ = [
     "running_tables",
     "sample_std",
     "slope_section",
+    "volume_bias",
     "volume_section",
     "vpp_section",
 ]
@@ -206,52 +208,75 @@ def _force_limit_note(used: Rows, delta_n: float) -> str:
     return note + counts
 
 
-def dependency_section(model: PushabilityModel | None, model_problem: str | None = None) -> Section:
-    """The model file's linear coefficients (``model_problem``: why the model file could not be used)."""
+def dependency_section(
+    model: PushabilityModel | None,
+    model_problem: str | None = None,
+    inputs: DependencyInputs | None = None,
+    *,
+    delta_n: float | None = None,
+    inputs_problem: str | None = None,
+) -> Section:
+    """The model's linear coefficients, the effect of each feature on the predicted f_max and the
+    prediction along the approach of a few runs (see :mod:`workbench.report.dependency`).
+
+    ``model_problem``: why the model file could not be used; ``inputs``: the model's dataset rebuilt
+    on the selected runs and its training runs (None: no effects or approach; ``inputs_problem``:
+    why); ``delta_n``: the force limit (None: the model's). A model without linear coefficients
+    (the Gaussian process) has effects and an approach but no coefficient table."""
     if model is None:
         return Section("dependency", "Model coefficients.", missing=model_problem or NO_MODEL)
+    delta = model.delta_n if delta_n is None else delta_n
     coefs: Mapping[str, Mapping[str, Any]] = model.metrics.get("coefficients") or {}
-    if not coefs:
+    dep = dependency_tables(model, inputs, delta) if inputs is not None else None
+    notes = list(dep.notes) if dep is not None else []
+    if inputs is None:
+        notes.append("No effect curves and no approach: "
+                     + (inputs_problem or "the model's dataset was not handed in") + ".")
+    if not coefs and (dep is None or not dep.tables):
         return Section(
             "dependency",
             f"Model {model.model_id} ({model.estimator}).",
-            missing=f"the model ({model.estimator}) has no linear coefficients; fit a "
-            "bayesian_ridge model to see the dependency graph",
+            missing=f"the model ({model.estimator}) has no linear coefficients and "
+            + (inputs_problem or "its dataset could not be rebuilt on the selected runs"),
+            notes=tuple(notes),
         )
-    rows = [
-        {"feature": name, **{k: c.get(k) for k in ("coef", "std", "coef_original", "std_original", "vif")}}
-        for name, c in coefs.items()
-    ]
-    for r in rows:
-        vif = r.get("vif")
-        r["collinear"] = isinstance(vif, float) and vif > VIF_COLLINEAR
-    collinear = [str(r["feature"]) for r in rows if r["collinear"]]
     m = model.metrics
-    caption = (
-        f"Coefficients of model {model.model_id} ({model.estimator}), fitted on "
-        f"{m.get('n_runs', len(model.run_ids))} runs and {m.get('n_rows', '?')} frames: "
-        f"standardised "
-        "(N per standard deviation of the feature) with ±1 posterior standard deviation; the graph "
-        "draws each feature → predicted f_max with width ∝ |coefficient| and colour by sign. "
-        f"Intercept {format_number(m.get('intercept_n'))} N. Original-unit coefficients are in the CSV."
-        + (
-            f" Hatched bars: collinear features (variance inflation factor > {VIF_COLLINEAR:.0f}: "
-            f"{', '.join(collinear)}); the model's predictions stand, but how the effect is shared "
-            "among them, and so each one's sign, is not determined by the data."
-            if collinear else ""
+    tables: list[DataTable] = []
+    if coefs:
+        rows = [
+            {"feature": name,
+             **{k: c.get(k) for k in ("coef", "std", "coef_original", "std_original", "vif")}}
+            for name, c in coefs.items()
+        ]
+        for r in rows:
+            vif = r.get("vif")
+            r["collinear"] = isinstance(vif, float) and vif > VIF_COLLINEAR
+        collinear = [str(r["feature"]) for r in rows if r["collinear"]]
+        caption = (
+            f"Coefficients of model {model.model_id} ({model.estimator}), fitted on "
+            f"{m.get('n_runs', len(model.run_ids))} runs and {m.get('n_rows', '?')} frames: "
+            "standardised (N per standard deviation of the feature) with ±1 posterior standard "
+            f"deviation. Intercept {format_number(m.get('intercept_n'))} N. Original-unit coefficients "
+            "are in the CSV."
+            + (
+                f" Hatched bars: collinear features (variance inflation factor > {VIF_COLLINEAR:.0f}: "
+                f"{', '.join(collinear)}); the model's predictions stand, but how the effect is shared "
+                "among them, and so each one's sign, is not determined by the data."
+                if collinear else ""
+            )
         )
-    )
-    return Section(
-        "dependency",
-        caption,
-        (
-            DataTable.from_records(
-                "coefficients",
-                ("feature", "coef", "std", "coef_original", "std_original", "vif", "collinear"),
-                rows,
-            ),
-        ),
-    )
+        tables.append(DataTable.from_records(
+            "coefficients", ("feature", "coef", "std", "coef_original", "std_original", "vif", "collinear"),
+            rows,
+        ))
+    else:
+        caption = (f"Model {model.model_id} ({model.estimator}), fitted on "
+                   f"{m.get('n_runs', len(model.run_ids))} runs, has no linear coefficients: its effect "
+                   "curves are slices of its prediction surface.")
+    if dep is not None:
+        caption += dep.caption
+        tables += dep.tables
+    return Section("dependency", caption, tuple(tables), notes=tuple(notes), facts={"delta_n": delta})
 
 
 def running_tables(
@@ -382,68 +407,197 @@ def volume_section(
         + (f" {n_nonpositive} frame(s) with V ≤ 0 cannot be drawn on the log axis (they are in the "
            "CSV)." if n_nonpositive else "")
     )
-    return Section(
-        "volume",
-        caption,
-        (
-            DataTable.from_records(
-                "volume_summary", ("rock", "n_runs", "n_frames", "mean_m3", "std_m3", "true_m3"), summary
-            ),
-            DataTable.from_records(
-                "volume_running",
-                ("rock", "k", "run_id", "frame_index", "volume_m3", "running_mean_m3", "running_std_m3"),
-                running,
-            ),
+    bias = volume_bias(targets, truth)
+    if bias:
+        caption += " " + _bias_note(bias)
+    tables = [
+        DataTable.from_records(
+            "volume_summary", ("rock", "n_runs", "n_frames", "mean_m3", "std_m3", "true_m3"), summary
         ),
+        DataTable.from_records(
+            "volume_running",
+            ("rock", "k", "run_id", "frame_index", "volume_m3", "running_mean_m3", "running_std_m3"),
+            running,
+        ),
+    ]
+    if bias:
+        tables.insert(1, DataTable.from_records("volume_bias", _BIAS_COLUMNS, bias))
+    return Section("volume", caption, tuple(tables),
+                   facts={"max_ratio": max((float(r["ratio"]) for r in bias), default=None)})
+
+
+ELLIPSOID_BOX_FILL: Final = math.pi / 6
+"""The share of its bounding box an ellipsoid fills (about 0.52)."""
+_BIAS_COLUMNS: Final = ("rock", "n_runs", "n_frames", "median_m3", "true_m3", "ratio", "run_ratio_min",
+                        "run_ratio_max")
+
+
+def volume_bias(targets: Rows, true_volumes: Mapping[str, float]) -> list[dict[str, Any]]:
+    """Per rock with a true volume: the median perceived (box) volume over its frames against the true
+    volume (``ratio``, 1 = exact) and the smallest and largest ratio of one run's median, smallest
+    rock first. ``targets``: as :func:`volume_section`'s; ``true_volumes``: rock -> m³."""
+    groups: dict[str, dict[str, list[float]]] = {}
+    for r in targets:
+        v = r["value"]
+        if v is None or not math.isfinite(float(v)) or str(r["grp"]) not in true_volumes:
+            continue
+        groups.setdefault(str(r["grp"]), {}).setdefault(str(r["run_id"]), []).append(float(v))
+    out = []
+    for rock in sorted(groups, key=lambda k: (true_volumes[k], k)):
+        true = float(true_volumes[rock])
+        if not true > 0:
+            continue
+        values = [v for vv in groups[rock].values() for v in vv]
+        per_run = [float(np.median(vv)) / true for vv in groups[rock].values()]
+        median = float(np.median(values))
+        out.append({"rock": rock, "n_runs": len(per_run), "n_frames": len(values), "median_m3": median,
+                    "true_m3": true, "ratio": median / true, "run_ratio_min": min(per_run),
+                    "run_ratio_max": max(per_run)})
+    return out
+
+
+def _bias_note(bias: Rows) -> str:
+    """The volume bias in a sentence, with why a box overstates a rock."""
+    ratios = [float(r["ratio"]) for r in bias]
+    largest = bias[-1]
+    return (
+        f"Against the simulator's truth (table volume_bias) the median box volume is "
+        f"{format_number(min(ratios))} to {format_number(max(ratios))} times the true volume; "
+        f"the largest rock ({largest['rock']}) reads {format_number(float(largest['ratio']))} times its "
+        f"volume. The perceived volume is that of the obstacle's axis-aligned bounding box (dx · dy · dz), "
+        f"which a rock does not fill: an ellipsoid fills π/6 ≈ {ELLIPSOID_BOX_FILL:.2f} of its box, so its "
+        f"box reads {1 / ELLIPSOID_BOX_FILL:.2f} times its volume, and a rock turned against the robot's "
+        "axes fills less; a rock seen only from the front, or with points lost to the ground, reads "
+        "smaller. The VPP's capability constant assumes such a fill ([features.robot] box_fill_ratio)."
     )
 
 
+_VPP_AGREES: Final = {("S", "not_moved"), ("P", "moved"), ("O", "moved")}
+"""VPP class and true outcome pairs that agree: static with a rock that held, pushable and override
+with one that moved."""
+_OUTCOME_SOURCES: Final = {"labels": "the outcome labels", "truth": "the simulator's truth sidecars",
+                           "push_guess": "the push detector's guess"}
+
+
 def vpp_section(
-    counts: Rows, per_run: Rows, run_f_max: Rows, features_hash: str | None, delta_n: float
+    counts: Rows, per_run: Rows, runs: Rows, features_hash: str | None, delta_n: float
 ) -> Section:
-    """VPP classes of the target obstacle per terrain and rock, and their agreement with the force
-    decision of each run.
+    """VPP classes of the target obstacle per terrain and rock, and their agreement with each valid
+    run's true outcome (did the push move the rock).
 
     ``counts``: ``terrain``, ``rock``, ``S``, ``P``, ``O`` (frames per class), ``n_runs``;
-    ``per_run``: ``run_id``, ``vpp_class``, ``n`` (frames); ``run_f_max``: as
-    :func:`force_section`'s."""
+    ``per_run``: ``run_id``, ``vpp_class``, ``n`` (frames); ``runs``: one row per run with
+    ``run_id``, ``valid``, ``outcome`` (``moved``, ``not_moved``, else unknown) and optionally
+    ``outcome_source`` (``labels``, ``truth``, ``push_guess``; taken as ``labels`` when missing),
+    ``label_author``, ``terrain`` and ``rock`` (as :func:`~workbench.app.reportdata.run_outcomes`
+    returns them). A frame classed P or O whose rock held is a false pushable, one classed S whose
+    rock moved a false static. ``delta_n``: the force limit (named in the caption)."""
     if features_hash is None:
         return Section("vpp", "VPP classes.", missing=NO_FEATURES)
     if not counts:
         return Section("vpp", "VPP classes.", missing="no target obstacle in the selected runs")
-    f_max = {r["run_id"]: float(r["f_max_n"]) for r in run_f_max if r["valid"]}
+    by_run = {r["run_id"]: r for r in runs if r.get("valid", True)}
+
+    def outcome(run: Mapping[str, Any]) -> str:
+        o = run.get("outcome")
+        return str(o) if o in ("moved", "not_moved") else "unknown"
+
     agree: dict[tuple[str, str], int] = {}
+    errors: dict[tuple[str, str], dict[str, Any]] = {}
     for r in per_run:
-        if r["run_id"] in f_max:
-            decision = "pushable" if f_max[r["run_id"]] <= delta_n else "not_pushable"
-            agree[(r["vpp_class"], decision)] = agree.get((r["vpp_class"], decision), 0) + int(r["n"])
+        run = by_run.get(r["run_id"])
+        if run is None:
+            continue
+        key = (str(r["vpp_class"]), outcome(run))
+        agree[key] = agree.get(key, 0) + int(r["n"])
+        grp = errors.setdefault((str(run.get("terrain") or "(unset)"), str(run.get("rock") or "(unset)")),
+                                {"runs": set(), "held": set(), "false_pushable_frames": 0,
+                                 "false_static_frames": 0, "unknown_frames": 0})
+        grp["runs"].add(r["run_id"])
+        if key[1] == "not_moved":
+            grp["held"].add(r["run_id"])
+        if key[1] == "unknown":
+            grp["unknown_frames"] += int(r["n"])
+        elif key not in _VPP_AGREES:
+            grp["false_pushable_frames" if key[0] != "S" else "false_static_frames"] += int(r["n"])
+    outcomes = ["moved", "not_moved"] + (["unknown"] if any(k[1] == "unknown" for k in agree) else [])
     agree_rows = [
-        {"vpp_class": c, "force_decision": d, "n_frames": agree.get((c, d), 0)}
+        {"vpp_class": c, "outcome": o, "n_frames": agree.get((c, o), 0),
+         "agrees": None if o == "unknown" else (c, o) in _VPP_AGREES}
         for c in ("S", "P", "O")
-        for d in ("pushable", "not_pushable")
+        for o in outcomes
     ]
-    total = sum(agree.values())
-    good = (
-        agree.get(("S", "not_pushable"), 0)
-        + agree.get(("P", "pushable"), 0)
-        + agree.get(("O", "pushable"), 0)
-    )
+    error_rows = [
+        {"terrain": t, "rock": k, "n_runs": len(g["runs"]), "n_held": len(g["held"]),
+         "false_pushable_frames": g["false_pushable_frames"], "false_static_frames": g["false_static_frames"],
+         "unknown_frames": g["unknown_frames"]}
+        for (t, k), g in sorted(errors.items())
+    ]
+    total = sum(n for (c, o), n in agree.items() if o != "unknown")
+    good = sum(n for key, n in agree.items() if key in _VPP_AGREES)
+    false_p = sum(r["false_pushable_frames"] for r in error_rows)
+    false_s = sum(r["false_static_frames"] for r in error_rows)
     n_frames = sum(int(r["S"]) + int(r["P"]) + int(r["O"]) for r in counts)
-    share = f"{good / total:.1%}" if total else "n/a (no run with a push event)"
+    share = f"{good / total:.1%}" if total else "n/a (no valid run with a known outcome)"
+    used = [by_run[run] for run in {r["run_id"] for r in per_run} if run in by_run]
     caption = (
         f"VPP class of the target obstacle in {n_frames} frames of "
         f"{sum(int(r['n_runs']) for r in counts)} runs "
-        f"(feature config {features_hash}), per terrain and rock label; agreement with the force "
-        f"decision of the run (pushable: f_max ≤ δ = {delta_n:g} N) over {total} frames of "
-        f"runs with "
-        f"a push: {share} (S agrees with not pushable, P and O with pushable)."
+        f"(feature config {features_hash}), per terrain and rock label, and its agreement with the "
+        f"true outcome of the run (did the push move the rock; {_outcome_sources(used)}): {share} of "
+        f"the {total} frames of valid runs with a known outcome agree (S with a rock that held, P and "
+        f"O with one that moved). False pushable (P or O, the rock held): {false_p} frames"
+        + _worst(error_rows, "false_pushable_frames")
+        + f"; false static (S, the rock moved): {false_s} frames" + _worst(error_rows, "false_static_frames")
+        + f". The force limit δ = {format_number(delta_n)} N decides only through the outcome: a rock that "
+        "needs more than the arm's limit holds."
     )
     return Section(
         "vpp",
         caption,
         (
             DataTable.from_records("vpp_counts", ("terrain", "rock", "n_runs", "S", "P", "O"), counts),
-            DataTable.from_records("vpp_agreement", ("vpp_class", "force_decision", "n_frames"), agree_rows),
+            DataTable.from_records("vpp_agreement", ("vpp_class", "outcome", "n_frames", "agrees"),
+                                   agree_rows),
+            DataTable.from_records(
+                "vpp_errors",
+                ("terrain", "rock", "n_runs", "n_held", "false_pushable_frames", "false_static_frames",
+                 "unknown_frames"),
+                error_rows,
+            ),
         ),
-        facts={"agreement": good / total if total else None},
+        facts={"agreement": good / total if total else None, "n_false_pushable": false_p,
+               "n_false_static": false_s},
     )
+
+
+def _outcome_sources(runs: Rows) -> str:
+    """Where the runs' outcomes came from, in words (how many runs from each source)."""
+    counts: dict[str, int] = {}
+    authors: set[str] = set()
+    for r in runs:
+        if r.get("outcome") not in ("moved", "not_moved"):
+            counts["none"] = counts.get("none", 0) + 1
+            continue
+        source = str(r.get("outcome_source") or "labels")
+        counts[source] = counts.get(source, 0) + 1
+        if source == "labels" and r.get("label_author"):
+            authors.add(str(r["label_author"]))
+    parts = []
+    for source, words in _OUTCOME_SOURCES.items():
+        if counts.get(source):
+            by = (f", set by {', '.join(sorted(authors))}" if source == "labels" and authors else "")
+            if by and authors == {"workbench-sim"}:
+                by += " (the demo imports them from the simulator's truth)"
+            parts.append(f"{words} for {counts[source]} run(s){by}")
+    if counts.get("none"):
+        parts.append(f"no outcome for {counts['none']} run(s)")
+    return "outcome from " + ("; ".join(parts) if parts else "no run")
+
+
+def _worst(rows: Rows, column: str) -> str:
+    """`` (most in <terrain> · <rock>: n)`` for the group with the most of ``column``, else nothing."""
+    top = max(rows, key=lambda r: int(r[column]), default=None)
+    if top is None or not int(top[column]):
+        return ""
+    return f" (most in {top['terrain']} · {top['rock']}: {top[column]})"

@@ -22,6 +22,9 @@ Models fitted from the store are registered in it (:class:`ModelRegistry`, ``sto
 
     store.models.latest()              # ModelEntry(model_id, created_ns, fitted_ns, path) or None
 
+Models scored on the store's runs by ``workbench evaluate`` are its ``evaluations`` table
+(:class:`EvaluationLog`, ``store.evaluations``), one row per model, the latest evaluation of it.
+
 Runs are named by id, unique id prefix, bag name or path through one resolver
 (:mod:`workbench.store.runs`); the ``run_names`` view gives each run's short id and bag name::
 
@@ -39,6 +42,7 @@ from workbench.store.atomic import (
 )
 from workbench.store.batch import ColumnData, TableData
 from workbench.store.check import Problem, StoreCheck, set_aside, verify_store
+from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
 from workbench.store.inputs import InputKey
 from workbench.store.labels import (
     LABEL_FIELDS,
@@ -84,6 +88,7 @@ from workbench.store.writer import RunWriter
 
 __all__ = [
     "BAG_SUFFIXES",
+    "EVALUATIONS_TABLE",
     "LABELS_SCHEMA_VERSION",
     "LABEL_FIELDS",
     "MIN_PREFIX",
@@ -96,6 +101,7 @@ __all__ = [
     "AmbiguousRunError",
     "Column",
     "ColumnData",
+    "EvaluationLog",
     "ExportFormat",
     "InputKey",
     "Label",

@@ -23,6 +23,7 @@ import pyarrow.parquet as pq
 
 from workbench.store import layout
 from workbench.store.atomic import fsync_dir
+from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
 from workbench.store.lock import FileLock
 from workbench.store.models import MODELS_TABLE, ModelRegistry
 from workbench.store.schemas import TABLES, tables_in_scope
@@ -166,6 +167,8 @@ def verify_store(root: Path, *, deep: bool = False) -> StoreCheck:
             problems.append(problem)
     for path, kind, detail in ModelRegistry(root, readonly=True).check():
         problems.append(Problem(path, kind, detail, table=MODELS_TABLE))
+    for path, kind, detail in EvaluationLog(root, readonly=True).check():
+        problems.append(Problem(path, kind, detail, table=EVALUATIONS_TABLE))
     return StoreCheck(root, len(units), n_files, tuple(problems))
 
 

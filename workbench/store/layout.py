@@ -13,6 +13,7 @@
     <root>/labels.sqlite                       append-only label events (see workbench.store.labels)
     <root>/models/<model_id>.pkl               a registered model (its metadata beside it: .pkl.json)
     <root>/models/<model_id>.parquet           its row of the models table (written last)
+    <root>/evaluations/<model_id>.parquet      the latest evaluation of a model on this store's runs
 
 ``<stem>`` names one writable unit: ``<run_id>`` for a run, ``<run_id>@<config_hash>`` for the
 features of a run under one config. The staging directory of a unit is named after its stem, so a
@@ -33,6 +34,8 @@ __all__ = [
     "STORE_FILE",
     "check_name",
     "damaged_path",
+    "evaluation_row_file",
+    "evaluations_dir",
     "features_dir",
     "features_run_dir",
     "inputs_db",
@@ -86,6 +89,9 @@ LAYOUT: Final[dict[str, tuple[str, str]]] = {
     "model_row": ("models/{model_id}.parquet", "the model's row of the models table, written after its file "
                                                "(a model is registered iff this exists); replaced when the "
                                                "same data and configs are fitted again"),
+    "evaluation_row": ("evaluations/{model_id}.parquet", "the evaluations table's row of a model scored "
+                                                         "on this store's runs by 'workbench evaluate' "
+                                                         "(replaced when it is evaluated again)"),
 }
 """Template and meaning of each path, relative to the store root (written into ``store.v1.json``)."""
 
@@ -144,6 +150,14 @@ def model_file(root: Path, model_id: str) -> Path:
 
 def model_row_file(root: Path, model_id: str) -> Path:
     return models_dir(root) / f"{check_name('model id', model_id)}.parquet"
+
+
+def evaluations_dir(root: Path) -> Path:
+    return root / "evaluations"
+
+
+def evaluation_row_file(root: Path, model_id: str) -> Path:
+    return evaluations_dir(root) / f"{check_name('model id', model_id)}.parquet"
 
 
 def run_dir(root: Path, run_id: str) -> Path:

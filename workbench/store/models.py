@@ -24,16 +24,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
 from workbench.core.errors import StoreError, UsageError
 from workbench.store import layout
-from workbench.store.atomic import write_parquet_atomic
 from workbench.store.batch import to_table
 from workbench.store.lock import FileLock
+from workbench.store.rowfiles import RowFileTable
 from workbench.store.runs import MIN_PREFIX
-from workbench.store.schemas import TABLES
 
 __all__ = ["MODELS_TABLE", "ModelEntry", "ModelNameError", "ModelRegistry"]
 
@@ -62,34 +58,21 @@ class ModelEntry:
         return self.fitted_ns != self.created_ns
 
 
-class ModelRegistry:
-    """The ``models`` table of the store at ``root`` and the model files beside its rows."""
+class ModelRegistry(RowFileTable):
+    """The ``models`` table of the store at ``root`` and the model files beside its rows; its
+    :meth:`table` lists the model fitted last first."""
+
+    TABLE = MODELS_TABLE
+    ORDER = "fitted_ns"
+    WHAT = "model registry row"
+    REDO = "fit the model again"
 
     def __init__(self, root: Path, *, readonly: bool = False) -> None:
-        self.root = root
-        self.readonly = readonly
-        self.folder = layout.models_dir(root)
-        self.schema = TABLES[MODELS_TABLE]
+        super().__init__(root, layout.models_dir(root), readonly=readonly)
 
     def file(self, model_id: str) -> Path:
         """Where the model file of ``model_id`` lives (``models/<model_id>.pkl``)."""
         return layout.model_file(self.root, model_id)
-
-    def table(self) -> pa.Table:
-        """Every row of the ``models`` table (exactly its schema), the model fitted last first."""
-        files = sorted(self.folder.glob("*.parquet")) if self.folder.is_dir() else []
-        parts = [self._read(f) for f in files]
-        data = pa.concat_tables(parts) if parts else self.schema.empty()
-        if data.num_rows > 1:
-            data = data.sort_by([("fitted_ns", "descending"), ("model_id", "ascending")])
-        return data
-
-    def _read(self, path: Path) -> pa.Table:
-        try:
-            return pq.read_table(path).select(self.schema.column_names).cast(self.schema.schema)
-        except (OSError, KeyError, ValueError, pa.ArrowException) as err:
-            raise StoreError(f"cannot read the model registry row {path} ({err}); delete it and fit the "
-                             "model again") from err
 
     def entries(self) -> list[ModelEntry]:
         """Every registered model, the one fitted last first."""
@@ -128,43 +111,32 @@ class ModelRegistry:
         row, under the model's lock. ``row`` holds every column of the ``models`` table except
         ``created_ns``, ``fitted_ns`` and ``file``, which are filled in: a model id registered before
         keeps its ``created_ns``."""
-        if self.readonly:
-            raise StoreError(f"the store at {self.root} was opened read-only")
+        self.writable_folder()
         model_id = str(row["model_id"])
         path = self.file(model_id)
         row_file = layout.model_row_file(self.root, model_id)
         fitted = time.time_ns() if now_ns is None else now_ns
-        try:
-            self.folder.mkdir(exist_ok=True)
-            layout.locks_dir(self.root).mkdir(exist_ok=True)
-        except OSError as err:
-            raise StoreError(f"cannot write the model registry {self.folder} ({err.strerror})") from err
         with FileLock(layout.lock_path(self.root, f"model-{model_id}")):
             created = fitted
             if row_file.is_file():
                 try:
-                    earlier = self._read(row_file).column("created_ns").to_pylist()
+                    earlier = self.read_row(row_file).column("created_ns").to_pylist()
                     created = int(earlier[0]) if earlier else fitted
                 except StoreError:
                     created = fitted  # an unreadable row is replaced by this one
             write_file(path)
             full = {**row, "created_ns": created, "fitted_ns": fitted,
                     "file": str(path.relative_to(self.root))}
-            table = to_table(self.schema, {k: [v] for k, v in full.items()})
-            try:
-                write_parquet_atomic(row_file, table, compression="zstd")
-            except OSError as err:
-                raise StoreError(f"cannot write {row_file} ({err.strerror})") from err
+            self.write_row(row_file, to_table(self.schema, {k: [v] for k, v in full.items()}))
         return ModelEntry(model_id, created, fitted, path)
 
     def check(self) -> Sequence[tuple[Path, Literal["missing", "unreadable"], str]]:
         """What is wrong with the registry, as (path, kind, detail): a row file that cannot be read
         (``unreadable``) or whose model file is gone (``missing``)."""
         problems: list[tuple[Path, Literal["missing", "unreadable"], str]] = []
-        files = sorted(self.folder.glob("*.parquet")) if self.folder.is_dir() else []
-        for row_file in files:
+        for row_file in self.row_files():
             try:
-                rows = self._read(row_file).column("file").to_pylist()
+                rows = self.read_row(row_file).column("file").to_pylist()
             except StoreError as err:
                 problems.append((row_file, "unreadable", f"not a readable models row ({err})"))
                 continue

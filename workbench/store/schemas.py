@@ -4,7 +4,8 @@ A table's ``version`` changes whenever its columns change; :data:`STORE_SCHEMA_V
 the layout or any table changes in a way an older reader cannot read. ``scope`` says where a table
 lives: ``"run"`` tables are written once per input (``runs/<run_id>/``), ``"features"`` tables once
 per run and feature config (``features/<config_hash>/<run_id>/``), ``"store"`` tables one file per
-row under a folder of their name (``models/<model_id>.parquet``: the model registry).
+row under a folder of their name (``models/<model_id>.parquet``: the model registry;
+``evaluations/<model_id>.parquet``: models scored on the store's runs).
 
 Regenerate the committed files with ``python -m workbench.store [OUT_DIR]`` (default
 ``schemas/store``, relative to the current directory).
@@ -352,7 +353,8 @@ _PREDICTIONS = TableSchema(
 )
 
 _REPLAYS = TableSchema(
-    "replays", 1, "one row per replay of a run's logged push against a MuJoCo twin (workbench replay)",
+    "replays", 2, "one row per replay of a run's logged push against a MuJoCo twin (workbench replay); "
+    "version 2 adds the ensemble replay's columns (null for a single twin)",
     "features",
     (
         _run_id(),
@@ -379,11 +381,24 @@ _REPLAYS = TableSchema(
         Column("mu", _F64, "the twin's static rock-ground friction coefficient"),
         Column("slope_rad", _F64, "inclination of the twin's ground under the rock", "rad"),
         Column("seconds", _F64, "wall time of the replay", "s"),
+        Column("ensemble_k", _I64, "twins of an ensemble replay (--ensemble) that were compared; null for a "
+                                   "single twin, whose metrics above are then the median member's (the twin "
+                                   "whose nrmse_50ms is the median)", nullable=True),
+        Column("ensemble_seed", _I64, "seed the ensemble's twins were drawn with", nullable=True),
+        Column("band_coverage", _F64, "fraction of the logged 50 ms-averaged push force's samples inside the "
+                                      "ensemble's 5-95 % band (sensor noise included)", nullable=True),
+        Column("band_width_n", _F64, "mean width of that band", "N", nullable=True),
+        Column("p_moved", _F64, "fraction of the ensemble's twins whose rock moved", nullable=True),
+        Column("peak_crps_n", _F64, "CRPS of the logged peak force against the twins' peaks "
+                                    "(E|X - y| - 0.5 E|X - X'|)", "N", nullable=True),
+        Column("plateau_crps_n", _F64, "CRPS of the logged plateau force against the twins' plateaus", "N",
+               nullable=True),
     ),
 )
 
 _REPLAY_TRACES = TableSchema(
-    "replay_traces", 1, "the logged and the twin's tared force at each compared F/T sample of a replay",
+    "replay_traces", 2, "the logged and the twin's tared force at each compared F/T sample of a replay; "
+    "version 2 adds an ensemble replay's band (null for a single twin)",
     "features",
     (
         _run_id(),
@@ -394,6 +409,15 @@ _REPLAY_TRACES = TableSchema(
                "N"),
         Column("fn_log_n", _F64, "logged normal force component, tared", "N"),
         Column("fn_sim_n", _F64, "the twin's normal force component, tared", "N"),
+        Column("f_q05_n", _F64, "an ensemble replay's band: lower edge (the twins' 50 ms-averaged push "
+                                "force, 5 % quantile, widened by the logged sensor noise; f_sim_n is the "
+                                "median member's); null for a single twin or outside the samples all twins "
+                                "share",
+               "N", nullable=True),
+        Column("f_q50_n", _F64, "the band's centre: the twins' pointwise median (50 ms average)", "N",
+               nullable=True),
+        Column("f_q95_n", _F64, "the band's upper edge (95 % quantile, widened by the sensor noise)", "N",
+               nullable=True),
     ),
     compression="snappy",
 )
@@ -430,9 +454,51 @@ _MODELS = TableSchema(
     ),
 )
 
+_EVALUATIONS = TableSchema(
+    "evaluations", 1, "models scored on this store's labelled runs by 'workbench evaluate' (often a model "
+    "fitted on another campaign): one row per model, the latest evaluation of it; metrics over every frame "
+    "under the names 'workbench fit' gives them", "store",
+    (
+        Column("model_id", _STR, "the evaluated model's id (the models table of the store it was fitted on)"),
+        Column("evaluated_ns", _I64, "when it was evaluated, since the Unix epoch", "ns"),
+        Column("model_store", _STR, "the store the model was fitted on (absolute path; '' when its file is "
+                                    "not in a store's models/ folder)"),
+        Column("model_file", _STR, "the model file evaluated (absolute path)"),
+        Column("estimator", _STR, "the model's estimator"),
+        Column("features_hash", _STR, "the model's feature config: the obstacles config_hash scored"),
+        Column("push_hash", _STR, "the model's push-detector config: the push_events config_hash of f_max"),
+        Column("n_runs", _I64, "runs scored (valid label, target obstacle, push)"),
+        Column("n_rows", _I64, "frames scored (rows with finite features)"),
+        Column("n_shared_runs", _I64, "runs scored that the model was trained on (0 for another campaign)"),
+        Column("r2", _F64, "censoring-aware R2 over every frame, as fit's r2 (NaN when not available)"),
+        Column("mae_n", _F64, "censoring-aware mean absolute error over every frame, as fit's mae", "N"),
+        Column("rmse_n", _F64, "censoring-aware root mean squared error over every frame", "N"),
+        Column("r2_moved", _F64, "ordinary R2 over the frames whose rock moved"),
+        Column("mae_moved_n", _F64, "mean absolute error over the frames whose rock moved", "N"),
+        Column("rmse_moved_n", _F64, "root mean squared error over the frames whose rock moved", "N"),
+        Column("n_moved", _I64, "frames whose rock moved"),
+        Column("r2_all", _F64, "ordinary R2 over every frame, a held rock's bound taken as its target"),
+        Column("r2_censored", _F64, "censoring-aware R2: a held rock predicted at or above its bound has no "
+                                    "error"),
+        Column("mae_censored_n", _F64, "censoring-aware mean absolute error", "N"),
+        Column("rmse_censored_n", _F64, "censoring-aware root mean squared error", "N"),
+        Column("n_censored", _I64, "frames whose rock held (f_max a lower bound)"),
+        Column("coverage_68", _F64, "share of frames inside the central 68 % predictive interval"),
+        Column("coverage_95", _F64, "share of frames inside the central 95 % predictive interval"),
+        Column("accuracy", _F64, "accuracy of the pushable decision against the true outcome"),
+        Column("f1", _F64, "F1 of the pushable decision (pushable the positive class)"),
+        Column("run_r2_moved", _F64, "ordinary R2 over the runs whose rock moved, one value per run (the "
+                                     "median prediction of its frames against its f_max)"),
+        Column("run_mae_moved_n", _F64, "mean absolute error of the runs whose rock moved, per run", "N"),
+        Column("metrics_json", _STR, "the whole evaluation as JSON: the metrics, why any is not available, "
+                                     "the per-run rows and the model's in-campaign figures"),
+        Column("workbench_version", _STR, "workbench package version that evaluated the model"),
+    ),
+)
+
 TABLES: Final[Mapping[str, TableSchema]] = {
     t.name: t for t in (_RUNS, _TOPICS, _FRAMES, _WRENCH, _CLOUDS, _TF, _POSES, _OBSTACLES, _TARGET_POINTS,
-                        _PUSH_EVENTS, _PREDICTIONS, _REPLAYS, _REPLAY_TRACES, _MODELS)
+                        _PUSH_EVENTS, _PREDICTIONS, _REPLAYS, _REPLAY_TRACES, _MODELS, _EVALUATIONS)
 }
 """Every table of the store by name, in the order they are documented."""
 

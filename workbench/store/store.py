@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 from workbench.core.errors import StoreError
 from workbench.store import layout
 from workbench.store.atomic import atomic_path, fsync_dir, remove_tree, write_json_atomic
+from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
 from workbench.store.inputs import InputCache, InputKey
 from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
@@ -71,6 +72,8 @@ class Store:
         """The label event log (``labels.sqlite``); its current labels are the ``labels`` view."""
         self.models = ModelRegistry(root, readonly=readonly)
         """The model registry (``models/``); its rows are the ``models`` table."""
+        self.evaluations = EvaluationLog(root, readonly=readonly)
+        """Models scored on the store's runs (``evaluations/``); its rows are the ``evaluations`` table."""
 
     # -- opening ---------------------------------------------------------------------------------
 
@@ -316,7 +319,7 @@ class Store:
         if schema.scope == "store":
             if run_ids is not None:
                 raise StoreError(f"table {name!r} is not kept per run: read or export it without runs")
-            return self.models.table()
+            return self.evaluations.table() if name == EVALUATIONS_TABLE else self.models.table()
         parts = [t for rid, key in self._units(schema, run_ids, scope_key)
                  if (t := self._read_unit(schema, rid, key)) is not None]
         if not parts:

@@ -204,7 +204,8 @@ def check_read_only(con: duckdb.DuckDBPyConnection, sql: str) -> None:
 
 def _readable_dirs(root: Path) -> list[Path]:
     """The folders a read-only connection may read: those holding the committed table files."""
-    return [layout.runs_dir(root), layout.features_dir(root), layout.models_dir(root)]
+    return [layout.runs_dir(root), layout.features_dir(root), layout.models_dir(root),
+            layout.evaluations_dir(root)]
 
 
 def lock_down(con: duckdb.DuckDBPyConnection, root: Path) -> None:

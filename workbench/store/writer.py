@@ -209,7 +209,7 @@ class RunWriter:
             raise StoreError(f"unknown table {table!r} (tables: {', '.join(TABLES)})")
         if schema.scope != self.scope:
             hint = ("begin_run(run_id, scope_key=<config hash>)" if schema.scope == "features"
-                    else "store.models.register" if schema.scope == "store"
+                    else f"store.{schema.name}" if schema.scope == "store"
                     else "begin_run(run_id) without scope_key")
             raise StoreError(f"table {table!r} has scope {schema.scope!r}, but this writer writes "
                              f"{self._what()}; write it with {hint}")
