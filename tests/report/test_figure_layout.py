@@ -27,7 +27,15 @@ from matplotlib.text import Text
 from matplotlib.transforms import Bbox
 
 from workbench.app.report import build_context
-from workbench.report import ReportContext, ReportFigure, report_style, section_figures
+from workbench.report import (
+    ReportContext,
+    ReportFigure,
+    choose_band_runs,
+    choose_replays,
+    replay_section,
+    report_style,
+    section_figures,
+)
 from workbench.report.render import FIGURE_ROOM_IN
 
 TOL_PX = 0.5  # boxes that merely touch do not overlap
@@ -128,7 +136,34 @@ def known_figures(tmp_path_factory: pytest.TempPathFactory) -> list[tuple[Report
     return [(f, drawn(f.figure)) for f in figures(ctx)]
 
 
-@pytest.fixture(params=["demo_figures", "known_figures"])
+@pytest.fixture(scope="module")
+def ensemble_figures() -> list[tuple[ReportFigure, RendererBase]]:
+    """The replay figures of a demo-sized ensemble replay (issue 17): 90 runs, 33 held, K = 16, the
+    band of a held and a moved push, bag names as titles."""
+    rng = np.random.default_rng(0)
+    ens = [{"run_id": f"{i:02d}c7f8f9a2e5a6006b588035", "params_hash": "p1", "status": "ok", "rmse_n": 1.0,
+            "ensemble_k": 16, "band_coverage": 1.0 if i < 33 else float(rng.uniform(0.4, 1.0)),
+            "band_width_n": 3.0, "p_moved": 0.0 if i < 33 else float(rng.choice([0.8125, 0.9375, 1.0])),
+            "peak_crps_n": 0.5, "plateau_crps_n": 0.4, "nrmse_50ms": 0.02, "moved_log": i >= 33,
+            "moved_sim": i >= 33} for i in range(90)]
+    names = {r["run_id"]: f"sim_uphill_rock{i % 6}_run{i:03d}" for i, r in enumerate(ens)}
+    chosen = choose_replays(ens, 12)
+    band_chosen = choose_band_runs(ens)
+    def force(i: int) -> float:
+        return 25.0 * min(i / 40, 1)
+    samples = {r: [{"stamp_ns": i * 10_000_000, "f_log_n": force(i), "f_sim_n": force(i) * 0.9}
+                   for i in range(300)] for r, _ in chosen}
+    bands = {r: [{"stamp_ns": i * 10_000_000, "f_log_n": force(i) + float(rng.normal(0, 0.5)),
+                  "f_q05_n": force(i) * 0.8, "f_q50_n": force(i), "f_q95_n": force(i) * 1.2}
+                 for i in range(300)] for r, _ in band_chosen}
+    s = replay_section(ens, chosen, samples, trace_points=200, max_traces=12, names=names, ensemble=ens,
+                       band_chosen=band_chosen, band_samples=bands)
+    figs = section_figures(s)
+    assert {f.name for f in figs} == {"replay_traces", "replay_bands", "replay_coverage"}
+    return [(f, drawn(f.figure)) for f in figs]
+
+
+@pytest.fixture(params=["demo_figures", "known_figures", "ensemble_figures"])
 def drawn_figures(request: pytest.FixtureRequest) -> list[tuple[ReportFigure, RendererBase]]:
     return request.getfixturevalue(request.param)  # type: ignore[no-any-return]
 

@@ -34,6 +34,7 @@ from workbench.report import (
     Section,
     SkipKey,
     campaign_section,
+    choose_band_runs,
     choose_replays,
     choose_trace_runs,
     claims_section,
@@ -359,9 +360,13 @@ def _replay(env: _Env) -> Section:
     rows = data.replay_rows(env.con)
     chosen = choose_replays(rows, env.cfg.max_traces)
     samples = data.replay_samples(env.con, chosen)
+    ensemble = data.ensemble_rows(env.con)
+    band_chosen = choose_band_runs(ensemble)
+    named = {r for r, _ in chosen} | {str(r["run_id"]) for r in ensemble}
     return replay_section(
         rows, chosen, samples, trace_points=env.cfg.trace_points, max_traces=env.cfg.max_traces,
-        names=data.run_names(env.con, [r for r, _ in chosen]),
+        names=data.run_names(env.con, sorted(named)), ensemble=ensemble, band_chosen=band_chosen,
+        band_samples=data.band_samples(env.con, band_chosen),
     )
 
 

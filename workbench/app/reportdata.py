@@ -23,9 +23,11 @@ if TYPE_CHECKING:
     import duckdb
 
 __all__ = [
+    "band_samples",
     "campaign_rows",
     "claims_inputs",
     "dependency_inputs",
+    "ensemble_rows",
     "features_hash",
     "force_samples",
     "has_labels",
@@ -420,3 +422,23 @@ def dependency_inputs(
     if inputs is None:
         return None
     return DependencyInputs(inputs.table, tuple(run_ids), run_names(con, run_ids))
+
+
+def ensemble_rows(con: duckdb.DuckDBPyConnection) -> Rows:
+    """The selected runs' ensemble replays (``ensemble_k`` not null), by run and parameters."""
+    return rows(con, f"""SELECT run_id, params_hash, status, ensemble_k, band_coverage, band_width_n, p_moved,
+        peak_crps_n, plateau_crps_n, nrmse_50ms, moved_log, moved_sim FROM replays
+        WHERE {SEL} AND ensemble_k IS NOT NULL ORDER BY run_id, params_hash""")
+
+
+def band_samples(con: duckdb.DuckDBPyConnection, chosen: Sequence[tuple[str, str]]) -> dict[str, Rows]:
+    """Run id -> the band samples (``stamp_ns``, ``f_log_n``, ``f_q05_n``, ``f_q50_n``, ``f_q95_n``, in
+    time order) of its chosen ensemble replay ``(run_id, params_hash)``."""
+    if not chosen:
+        return {}
+    cond = " OR ".join(f"(run_id = {sql_string(a)} AND params_hash = {sql_string(b)})" for a, b in chosen)
+    found: dict[str, Rows] = {}
+    for r in rows(con, f"SELECT run_id, stamp_ns, f_log_n, f_q05_n, f_q50_n, f_q95_n FROM replay_traces "
+                       f"WHERE ({cond}) AND f_q50_n IS NOT NULL ORDER BY run_id, stamp_ns"):
+        found.setdefault(str(r["run_id"]), []).append(r)
+    return found

@@ -39,6 +39,7 @@ from workbench.report.skipped import SkipKey, StageOutputs, find_skipped, merge_
 from workbench.report.style import OKABE_ITO, report_style
 from workbench.report.traces import (
     RunTrace,
+    choose_band_runs,
     choose_replays,
     choose_trace_runs,
     replay_section,
@@ -71,6 +72,7 @@ __all__ = [
     "SkipKey",
     "StageOutputs",
     "campaign_section",
+    "choose_band_runs",
     "choose_replays",
     "choose_trace_runs",
     "claims_section",

@@ -544,7 +544,78 @@ def _replay(section: Section) -> list[ReportFigure]:
     for ax in axes[len(runs) :]:
         ax.set_axis_off()
     fig.suptitle("Replay: logged vs simulated push-axis force")
-    return [ReportFigure("replay_traces", "Simulated vs logged force", fig)]
+    found = [ReportFigure("replay_traces", "Simulated vs logged force", fig)]
+    names = {t.name for t in section.tables}
+    if "replay_bands" in names:
+        found.append(_replay_bands(section.table("replay_bands"), section.table("replay_ensemble")))
+    if "replay_ensemble" in names:
+        found.append(_replay_coverage(section.table("replay_ensemble")))
+    return found
+
+
+COVERAGE_TARGET: Final = 0.75
+"""The band coverage a moved push should reach (as :data:`workbench.report.traces.COVERAGE_TARGET`)."""
+
+
+def _replay_bands(bands: DataTable, ensemble: DataTable) -> ReportFigure:
+    """The ensemble's 5-95 % band and median with the logged force, one panel per drawn push."""
+    runs = [g[0] for g in _groups(bands, "run_id")]
+    cover = {r["run_id"]: _f(r["band_coverage"]) for r in ensemble.records()}
+    fig = _new(4.2 * max(len(runs), 1), 3.2)
+    axes = np.atleast_1d(fig.subplots(1, max(len(runs), 1), squeeze=False)).ravel()
+    recs = bands.records()
+    for ax, run in zip(axes, runs, strict=False):
+        rr = [r for r in recs if r["run_id"] == run]
+        ts = np.array([_f(r["t_s"]) for r in rr])
+        lo, hi = np.array([_f(r["f_q05_n"]) for r in rr]), np.array([_f(r["f_q95_n"]) for r in rr])
+        ax.fill_between(ts, lo, hi, color=colour(5), alpha=0.3, linewidth=0, label="twins 5-95 %")
+        ax.plot(ts, [_f(r["f_q50_n"]) for r in rr], color=colour(5), linestyle="--", label="twins median")
+        ax.plot(ts, [_f(r["f_log_n"]) for r in rr], color=colour(0), label="logged")
+        side = "moved" if rr[0]["moved_log"] else "held"
+        coverage = format_number(cover.get(run, math.nan))
+        ax.set_title(f"{side}: {_panel_title(run, rr)}\nband coverage {coverage}", fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("push force (N)")
+    if runs:
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncols=3)
+    fig.suptitle("Ensemble replay: band of the twins vs logged force")
+    return ReportFigure("replay_bands", "Ensemble band vs logged force, a held and a moved push", fig)
+
+
+def _replay_coverage(ensemble: DataTable) -> ReportFigure:
+    """The moved pushes' band coverage (histogram, the target line) and each run's p_moved by its
+    logged outcome (strip plot)."""
+    recs = ensemble.records()
+    fig = _new(8.0, 3.4)
+    ax1, ax2 = fig.subplots(1, 2)
+    moved = np.array([_f(r["band_coverage"]) for r in recs if r["moved_log"] is True])
+    moved = moved[np.isfinite(moved)]
+    ax1.hist(moved, bins=np.linspace(0.0, 1.0, 21), color=colour(5), alpha=0.7, edgecolor="white",
+             label="moved pushes")
+    ax1.axvline(COVERAGE_TARGET, color="black", linestyle="--", linewidth=1.0,
+                label=f"target {COVERAGE_TARGET:g}")
+    ax1.set_xlim(0.0, 1.0)
+    ax1.yaxis.set_major_locator(_max_ticks(5))
+    ax1.set_xlabel("band coverage (fraction of samples)")
+    ax1.set_ylabel("moved pushes (count)")
+    ax1.set_title(f"Band coverage, {moved.size} moved pushes")
+    rng = np.random.default_rng(0)
+    for i, (flag, name) in enumerate(((False, "held"), (True, "moved"))):
+        p = np.array([_f(r["p_moved"]) for r in recs if r["moved_log"] is flag])
+        ax2.scatter(i + rng.uniform(-0.15, 0.15, p.size), p, s=12, color=colour(i), alpha=0.7,
+                    label=f"logged {name} ({p.size})")
+    ax2.axhline(0.5, color="black", linewidth=0.8, linestyle=":")
+    ax2.set_xticks([0, 1], ["held", "moved"])
+    ax2.set_xlim(-0.5, 1.5)
+    ax2.set_ylim(-0.05, 1.05)
+    ax2.set_xlabel("logged outcome")
+    ax2.set_ylabel("P(moved) of the ensemble")
+    ax2.set_title("Ensemble P(moved) by logged outcome")
+    h1, l1 = ax1.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    fig.legend(h1 + h2, l1 + l2, loc="outside lower center", ncols=4)
+    fig.suptitle("Ensemble replay: band coverage and P(moved)")
+    return ReportFigure("replay_coverage", "Band coverage of the moved pushes and P(moved) by outcome", fig)
 
 
 _FIGURES: Final[Mapping[str, Callable[[Section], list[ReportFigure]]]] = {

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -19,7 +19,23 @@ import numpy.typing as npt
 from workbench.report.context import DataTable, Section
 from workbench.report.sections import Rows
 
-__all__ = ["RunTrace", "choose_replays", "choose_trace_runs", "replay_section", "run_trace", "traces_section"]
+__all__ = [
+    "COVERAGE_TARGET",
+    "RunTrace",
+    "choose_band_runs",
+    "choose_replays",
+    "choose_trace_runs",
+    "replay_section",
+    "run_trace",
+    "traces_section",
+]
+
+COVERAGE_TARGET: Final = 0.75
+"""The band coverage a moved push's ensemble should reach (issue 17): the line on its histogram."""
+
+ENSEMBLE_COLUMNS: Final = ("run_id", "name", "ensemble_k", "band_coverage", "band_width_n", "p_moved",
+                           "peak_crps_n", "plateau_crps_n", "nrmse_50ms", "moved_log")
+"""The columns of the ``replay_ensemble`` table."""
 
 
 @dataclass(frozen=True)
@@ -134,6 +150,66 @@ def choose_replays(replays: Rows, max_traces: int) -> list[tuple[str, str]]:
     return chosen
 
 
+def _finite(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def choose_band_runs(ensemble: Rows) -> list[tuple[str, str]]:
+    """``(run_id, params_hash)`` of the ensemble replays whose bands are drawn: of the compared ones
+    (status ok, a band coverage), the held push (``moved_log`` false) and then the moved push of median
+    ``band_coverage`` (the lower of the middle two; ties by run id); a side without one is left out."""
+    chosen: list[tuple[str, str]] = []
+    for moved in (False, True):
+        side = sorted(
+            (r for r in ensemble if r.get("status") == "ok" and r.get("moved_log") is moved
+             and _finite(r.get("band_coverage"))),
+            key=lambda r: (float(r["band_coverage"]), str(r["run_id"])),
+        )
+        if side:
+            pick = side[(len(side) - 1) // 2]
+            chosen.append((str(pick["run_id"]), str(pick["params_hash"])))
+    return chosen
+
+
+def _band_rows(
+    ensemble: Rows, band_chosen: Sequence[tuple[str, str]], band_samples: Mapping[str, Rows],
+    names: Mapping[str, str], trace_points: int,
+) -> list[dict[str, Any]]:
+    outcome = {(r["run_id"], r["params_hash"]): bool(r["moved_log"]) for r in ensemble}
+    out: list[dict[str, Any]] = []
+    for run, params in band_chosen:
+        rr = band_samples.get(run, ())
+        if not rr:
+            continue
+        step = max(1, math.ceil(len(rr) / trace_points))
+        t0 = rr[0]["stamp_ns"]
+        out += [
+            {"run_id": run, "name": names.get(run), "moved_log": outcome.get((run, params)),
+             "t_s": (d["stamp_ns"] - t0) / 1e9, "f_log_n": d["f_log_n"], "f_q05_n": d["f_q05_n"],
+             "f_q50_n": d["f_q50_n"], "f_q95_n": d["f_q95_n"]}
+            for d in rr[::step]
+        ]
+    return out
+
+
+def _ensemble_caption(ensemble: Rows, band_chosen: Sequence[tuple[str, str]]) -> str:
+    ok = [r for r in ensemble if r.get("status") == "ok"]
+    moved = [float(r["band_coverage"]) for r in ok
+             if r.get("moved_log") is True and _finite(r.get("band_coverage"))]
+    right = [r for r in ok if _finite(r.get("p_moved")) and r.get("moved_log") is not None
+             and (float(r["p_moved"]) >= 0.5) == bool(r["moved_log"])]
+    reached = sum(c >= COVERAGE_TARGET for c in moved)
+    ks = sorted({int(r["ensemble_k"]) for r in ok if _finite(r.get("ensemble_k"))})
+    return (
+        f" Ensemble replays: {len(ok)} compared (K = {', '.join(map(str, ks)) or '?'}); moved pushes' band "
+        f"coverage median {float(np.median(moved)) if moved else math.nan:.3g}, {reached} of {len(moved)} at "
+        f"or above {COVERAGE_TARGET:g}; p_moved on the logged outcome's side of 0.5 in {len(right)} of "
+        f"{sum(_finite(r.get('p_moved')) and r.get('moved_log') is not None for r in ok)}. Bands (5-95 % of "
+        f"the twins, median line): the held and the moved push of median band coverage "
+        f"({len(band_chosen)} drawn)."
+    )
+
+
 def replay_section(
     replays: Rows,
     chosen: Sequence[tuple[str, str]],
@@ -142,13 +218,21 @@ def replay_section(
     trace_points: int,
     max_traces: int,
     names: Mapping[str, str] | None = None,
+    ensemble: Rows = (),
+    band_chosen: Sequence[tuple[str, str]] = (),
+    band_samples: Mapping[str, Rows] | None = None,
 ) -> Section:
-    """The replays' metrics and the traces of the ``chosen`` ones.
+    """The replays' metrics and the traces of the ``chosen`` ones; with ensemble replays, their
+    metrics and the bands of the ``band_chosen`` ones.
 
     ``replays``: one row per replay (``run_id``, ``params_hash``, ``status``, ``rmse_n``, ... as the
     ``replays`` table), by run id; ``samples``: run id -> the chosen replay's samples (``stamp_ns``,
     ``f_log_n``, ``f_sim_n``) in time order; ``names``: run id -> bag name, the title of each run's
-    panel (column ``name`` of the ``replay_traces`` table)."""
+    panel (column ``name`` of the ``replay_traces`` table); ``ensemble``: the ensemble replays (as the
+    ``replays`` table, ``ensemble_k`` not null), by run id; ``band_chosen``: those drawn
+    (:func:`choose_band_runs`); ``band_samples``: run id -> their samples (``stamp_ns``, ``f_log_n``,
+    ``f_q05_n``, ``f_q50_n``, ``f_q95_n``) in time order. Without ensemble replays the section is the
+    single-twin one."""
     if not replays:
         return Section(
             "replay",
@@ -183,6 +267,19 @@ def replay_section(
         "shifted by the fitted lag."
     )
     tables = [DataTable.from_records("replay_metrics", tuple(replays[0]), replays)]
+    if ensemble:
+        caption += _ensemble_caption(ensemble, band_chosen)
+        named = names or {}
+        ens_rows = [{k: named.get(str(r["run_id"])) if k == "name" else r.get(k) for k in ENSEMBLE_COLUMNS}
+                    for r in ensemble if r.get("status") == "ok"]
+        tables.append(DataTable.from_records("replay_ensemble", ENSEMBLE_COLUMNS, ens_rows))
+        bands = _band_rows(ensemble, band_chosen, band_samples or {}, names or {}, trace_points)
+        if bands:
+            tables.append(DataTable.from_records(
+                "replay_bands",
+                ("run_id", "name", "moved_log", "t_s", "f_log_n", "f_q05_n", "f_q50_n", "f_q95_n"),
+                bands,
+            ))
     if trace_rows:
         tables.append(
             DataTable.from_records(
