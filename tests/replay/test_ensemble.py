@@ -128,3 +128,21 @@ def test_a_rock_mass_set_on_the_compiled_model_acts_as_a_compiled_one() -> None:
         twin.set_rock_mass(heavier)
         shared = push(twin)
     np.testing.assert_allclose(shared, compiled, rtol=0, atol=1e-8)
+
+
+def test_the_median_member_is_a_typical_twin_of_the_majority_outcome() -> None:
+    from types import SimpleNamespace
+
+    from workbench.replay.band import median_member
+
+    # A held rock: 13 twins hold and fit the log well, 3 creep (moved) and fit it badly.
+    errors = [0.004, 0.005, 0.006, 0.30, 0.007, 0.008, 0.35, 0.009, 0.010, 0.011, 0.40, 0.012, 0.013,
+              0.014, 0.015, 0.016]
+    comps = [SimpleNamespace(nrmse_50ms=e) for e in errors]
+    moved = [e > 0.1 for e in errors]
+    chosen = median_member(comps, moved)  # type: ignore[arg-type]
+    assert not moved[chosen]
+    assert errors[chosen] == 0.01  # the median of the 13 held twins' errors
+    assert errors[median_member(comps)] == 0.011  # without outcomes: the median of all 16  # type: ignore[arg-type]
+    tie = [True] * 8 + [False] * 8
+    assert median_member(comps, tie) == median_member(comps)  # type: ignore[arg-type]

@@ -84,12 +84,23 @@ def crps(samples: npt.ArrayLike, observed: float) -> float:
     return float(np.abs(x - observed).mean() - 0.5 * spread)
 
 
-def median_member(comparisons: Sequence[ForceComparison]) -> int:
+def median_member(comparisons: Sequence[ForceComparison], moved: Sequence[bool] | None = None) -> int:
     """Index of the comparison whose ``nrmse_50ms`` is the median (the lower of the two middle ones
-    for an even count; ties by index)."""
+    for an even count; ties by index).
+
+    With ``moved`` (each twin's outcome) the median is taken among the twins of the ensemble's
+    majority outcome (all of them on a tie), so the single-twin keys describe a typical member of
+    what the ensemble says happens: a held rock's few twins that creep under a lower friction draw
+    do not set them (on the 90-run demo they made one held push miss 3 %)."""
     if not comparisons:
         raise ReplayError("an ensemble needs at least one compared twin")
-    order = sorted(range(len(comparisons)), key=lambda i: (comparisons[i].nrmse_50ms, i))
+    members = list(range(len(comparisons)))
+    if moved is not None and len(moved) == len(comparisons):
+        n_moved = sum(bool(m) for m in moved)
+        if 2 * n_moved != len(moved):
+            majority = 2 * n_moved > len(moved)
+            members = [i for i in members if bool(moved[i]) == majority]
+    order = sorted(members, key=lambda i: (comparisons[i].nrmse_50ms, i))
     return order[(len(order) - 1) // 2]
 
 
@@ -114,7 +125,7 @@ def ensemble_summary(
     if not comparisons:
         raise ReplayError("an ensemble needs at least one compared twin")
     idx = list(range(len(comparisons))) if indices is None else list(indices)
-    med = median_member(comparisons)
+    med = median_member(comparisons, moved)
     ref = comparisons[med]
     window = _window(ref, params)
     lo_ns = max(int(c.stamp_ns[0]) for c in comparisons)
