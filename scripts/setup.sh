@@ -64,7 +64,7 @@ export UV_PYTHON_DOWNLOADS=never UV_PROJECT_ENVIRONMENT=.venv
 # set (CI images often do), Python reads .pyc files but never writes them, and each process would
 # otherwise compile some 600 modules from source again: about 3 s per command (measured: a 2-bag
 # `ingest --jobs 2` 8.6 s -> 3.5 s).
-.venv/bin/uv sync --frozen --extra dev --python .venv/bin/python -q --compile-bytecode
+.venv/bin/uv sync --frozen --extra dev --extra cluster --extra rerun --python .venv/bin/python -q --compile-bytecode
 .venv/bin/python -m compileall -q workbench >/dev/null
 
 # Compile the perception loops once, into the package's numba cache (workbench/features/__pycache__),
