@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from workbench.core import Interval, OneOf, check_param, load_config, validate_dataclass
+from workbench.core import Interval, OneOf, check_param, config_to_dict, load_config, validate_dataclass
 
-__all__ = ["DEFAULT_STORE", "IngestConfig", "load_ingest_config"]
+__all__ = ["DEFAULT_STORE", "SPLIT_BYTES_DEFAULT", "IngestConfig", "load_ingest_config", "stored_config"]
 
 DEFAULT_STORE = Path("workbench-store")
 """Store folder used when neither ``--store`` nor ``WORKBENCH_STORE`` is given."""
@@ -36,7 +36,11 @@ _INGEST_CONSTRAINTS: dict[str, Interval | OneOf] = {
     "max_force_n": Interval(float, 0, None, closed="neither"),
     "max_torque_nm": Interval(float, 0, None, closed="neither"),
     "max_position_m": Interval(float, 0, None, closed="neither"),
+    "split_bytes": Interval(int, 0, None),
 }
+
+SPLIT_BYTES_DEFAULT = 512 * 1024 * 1024
+"""A bag larger than this is read by several tasks, one per chunk range of about this size."""
 
 
 @dataclass(frozen=True)
@@ -71,6 +75,7 @@ class IngestConfig:
     max_force_n: float = 10_000.0
     max_torque_nm: float = 1_000.0
     max_position_m: float = 1e7
+    split_bytes: int = SPLIT_BYTES_DEFAULT
 
     def __post_init__(self) -> None:
         validate_dataclass(self, _INGEST_CONSTRAINTS)
@@ -81,3 +86,11 @@ class IngestConfig:
 def load_ingest_config(path: Path | None, overrides: dict[str, Any] | None = None) -> IngestConfig:
     """Load the ``[ingest]`` section of a TOML file (defaults when ``path`` is None)."""
     return load_config(IngestConfig, path, overrides, section="ingest")
+
+
+def stored_config(config: IngestConfig) -> dict[str, Any]:
+    """The config as stored with a run: every field that can change what is stored (not
+    ``split_bytes``, which only changes how the reading is spread over tasks)."""
+    doc = config_to_dict(config)
+    doc.pop("split_bytes", None)
+    return doc

@@ -3,6 +3,19 @@
 Only this module knows that ingest means io -> decode -> store. Each input is hashed (the run id),
 read once in log-time order, decoded for the selected topics, and streamed into a run writer that
 commits atomically; damaged inputs are read as far as possible and flagged.
+
+A bag larger than ``split_bytes`` is read by parts (after ros_hadoop's RosbagInputFormat, which cuts
+a ROS 1 bag into Spark tasks by its chunk index): the coordinating process hashes it, takes the
+run's writer (its lock and staging directory) and cuts the bag into chunk ranges
+(:meth:`workbench.io.BagReader.chunk_ranges`); each range is one task of :func:`run_each`
+(:func:`ingest_part`: open the bag, read the range, decode it into a part directory inside the run's
+staging directory, return its counts, topic statistics, skipped messages and health). When the last
+part is back, the coordinator appends the parts' rows in range order (frame indexes shifted by the
+frames of the earlier parts), merges their counts and health in the order a whole-bag read meets
+them, writes the topics and runs rows and commits the run: one run, every table identical to a
+whole-bag ingest. Until that commit the parts are staging only: a kill leaves no half run, and the
+next ingest of the bag (or the sweep of the next writable open of the store) removes them and starts
+clean. Features are computed from the committed run (as for a run stored by ``--no-features``).
 """
 
 from __future__ import annotations
@@ -19,7 +32,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from workbench import __version__
-from workbench.app.config import IngestConfig
+from workbench.app.config import IngestConfig, stored_config
 from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
 from workbench.app.provenance import input_files, package_versions
 from workbench.app.push import compute_push_events
@@ -28,18 +41,21 @@ from workbench.app.runsink import (
     UNDECODABLE,
     AlreadyStoredError,
     LazyRun,
+    MessageFaults,
+    PartRun,
     RunSink,
     handler_for,
     one_line,
     skip_reason,
 )
-from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_hash, config_to_dict
+from workbench.core import BagError, DecodeError, StoreError, UsageError, WorkbenchError, config_hash
 from workbench.decode import DECODED_TYPES, MessageKind, MessageTypes, message_kind
 from workbench.features import PushConfig
-from workbench.io import Connection, Health, find_bags, open_bag
-from workbench.store import InputKey, Store
+from workbench.io import BagReader, ChunkRange, Connection, Health, find_bags, open_bag
+from workbench.store import InputKey, PartWriter, RunWriter, Store
 
-__all__ = ["IngestResult", "ingest", "ingest_one", "select_connections"]
+__all__ = ["IngestResult", "PartResult", "PartTask", "ingest", "ingest_one", "ingest_part",
+           "select_connections"]
 
 PRIMARY_KINDS = frozenset({"cloud", "wrench"})
 
@@ -95,6 +111,28 @@ class _TopicStats:
     n_read: int = 0
     n_announced: int | None = None
     sources: set[str] = field(default_factory=set)
+
+
+@dataclass
+class _Tally:
+    """What reading an input (or one chunk range of it) counted; parts add up to the whole."""
+
+    n_read: int = 0
+    first_ns: int | None = None
+    last_ns: int | None = None
+    n_frames: int = 0
+    n_wrench: int = 0
+    faults: MessageFaults = field(default_factory=MessageFaults)
+
+    def add(self, other: _Tally) -> None:
+        self.n_read += other.n_read
+        self.n_frames += other.n_frames
+        self.n_wrench += other.n_wrench
+        if other.first_ns is not None:
+            self.first_ns = other.first_ns if self.first_ns is None else min(self.first_ns, other.first_ns)
+        if other.last_ns is not None:
+            self.last_ns = other.last_ns if self.last_ns is None else max(self.last_ns, other.last_ns)
+        self.faults.merge(other.faults)
 
 
 def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: bool = False,
@@ -197,14 +235,15 @@ class _BagRead:
             run_box.append(run)
             try:
                 sink = RunSink(run, self.config, self.features, self.types)
-                n_read, seen = self._read(sink)
-                return self._commit(run, sink, n_read, seen, size_bytes)
+                tally = self.read(sink)
+                return self.commit(run.run_id, run.writer(), tally, size_bytes)
             except AlreadyStoredError:
                 return IngestResult(self.path, "exists", run.run_id, "already ingested (same content)",
                                     seconds=time.perf_counter() - self.t0)
 
-    def _read(self, sink: RunSink) -> tuple[int, tuple[int | None, int | None]]:
-        """Every message in log-time order into ``sink``; the count and the first and last log times."""
+    def read(self, sink: RunSink, chunk_range: ChunkRange | None = None) -> _Tally:
+        """Every message (of ``chunk_range`` only, when given) in log-time order into ``sink``; what
+        was counted. Skipped messages are in the tally's faults, not yet in the health."""
         n_read = 0
         first_ns = _NO_TIME
         last_ns = -_NO_TIME
@@ -213,7 +252,7 @@ class _BagRead:
                     if (kind := self.kinds.get(con.id)) is not None}
         topic_stats = {con.id: self.stats[con.topic] for con in self.connections}
         progress = self.progress
-        for msg in self.reader.messages():
+        for msg in self.reader.messages(chunk_range=chunk_range):
             n_read += 1
             con = msg.connection
             st = topic_stats[con.id]
@@ -238,8 +277,8 @@ class _BagRead:
         sink.flush_all()
         for topic, sources in sink.topic_sources.items():
             self.stats[topic].sources.update(sources)
-        sink.faults.report(self.health, {topic: st.n_read for topic, st in self.stats.items()})
-        return n_read, ((first_ns, last_ns) if n_read else (None, None))
+        return _Tally(n_read, first_ns if n_read else None, last_ns if n_read else None, sink.n_frames,
+                      sink.n_wrench, sink.faults)
 
     def _span(self, seen: tuple[int | None, int | None]) -> tuple[int | None, int | None]:
         """The run's start and end: the bag summary's, widened to the log times seen."""
@@ -252,10 +291,12 @@ class _BagRead:
             end_ns = seen[1]
         return start_ns, end_ns
 
-    def _commit(self, run: LazyRun, sink: RunSink, n_read: int, seen: tuple[int | None, int | None],
-                size_bytes: int) -> IngestResult:
+    def commit(self, run_id: str, writer: RunWriter, tally: _Tally, size_bytes: int) -> IngestResult:
         """Write the run's topics and runs rows, commit the run, then its features."""
         health, stats, config, features, path = self.health, self.stats, self.config, self.features, self.path
+        tally.faults.report(health, {topic: st.n_read for topic, st in stats.items()})
+        n_read = tally.n_read
+        seen = (tally.first_ns, tally.last_ns)
         n_announced = _announced_total(self.reader, stats)
         if n_announced is not None and n_read < n_announced and not health.damaged:
             health.warn(f"read {n_read} of {n_announced} announced messages")
@@ -264,8 +305,6 @@ class _BagRead:
         status_health = "damaged" if health.damaged else ("warnings" if health.warnings else "ok")
         selected_topics = {c.topic for c in self.connections if c.id in self.kinds}
         topic_names = sorted(stats)
-        run_id = run.run_id
-        writer = run.writer()
         writer.append("topics", {
             "run_id": [run_id] * len(topic_names),
             "topic": topic_names,
@@ -292,22 +331,22 @@ class _BagRead:
                            else 0.0],
             "n_messages_announced": [n_announced],
             "n_messages_read": [n_read],
-            "n_frames": [sink.n_frames],
-            "n_wrench": [sink.n_wrench],
+            "n_frames": [tally.n_frames],
+            "n_wrench": [tally.n_wrench],
             "health": [status_health],
             "warnings": [warnings],
             "ingested_at_ns": [time.time_ns()],
             "workbench_version": [__version__],
-            "config_json": [json.dumps(config_to_dict(config), sort_keys=True)],
+            "config_json": [json.dumps(stored_config(config), sort_keys=True)],
             "features_config_hash": [None if features is None else features.key],
         })
-        writer.set_provenance(source_path=str(path.resolve()), config=config_to_dict(config),
+        writer.set_provenance(source_path=str(path.resolve()), config=stored_config(config),
                               versions=package_versions())
         writer.commit()
         if features is not None:
             features.finish({"source_path": str(path.resolve())})
         status: Status = "damaged" if health.damaged else "ingested"
-        return IngestResult(path, status, run_id, "; ".join(warnings), sink.n_frames, sink.n_wrench,
+        return IngestResult(path, status, run_id, "; ".join(warnings), tally.n_frames, tally.n_wrench,
                             n_read, n_announced, tuple(warnings), time.perf_counter() - self.t0,
                             features.n_obstacles if features is not None else None,
                             features.seconds if features is not None else 0.0)
@@ -359,6 +398,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
     frame with that config (``None``: decoded data only; ``workbench features`` can add them later);
     ``push`` detects the push events of each run's force stream (``workbench push-events`` later).
+    A bag larger than ``config.split_bytes`` is read by one task per chunk range, merged into one run
+    (see the module docstring).
     """
     bags = find_bags(list(paths))
     check_topics(bags, config.topics)
@@ -367,5 +408,187 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
                              perception=perception, push=push)
     # One bag at a time here: its frames' features then use the worker processes instead.
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
-    return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
-                    describe=lambda r: f"{Path(r.path).name} {r.status}")
+    with ExitStack() as stack:
+        splits = {bag: plan for bag in bags
+                  if (plan := _SplitIngest.plan(bag, store_root, config, force, stack)) is not None}
+        if not splits:
+            return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
+                            describe=_describe)
+        tasks: list[Path | PartTask] = []
+        for bag in bags:
+            tasks.extend(splits[bag].tasks() if bag in splits else [bag])
+        results: list[IngestResult] = []
+
+        def settled(result: IngestResult | PartResult) -> None:
+            if isinstance(result, PartResult):
+                plan = splits[result.path]
+                if not plan.add(result):
+                    return
+                result = plan.finish(perception, push)
+            results.append(result)
+            if on_result is not None:
+                on_result(result)
+
+        run_each(tasks, functools.partial(_task, whole=work), jobs=jobs, on_result=settled,
+                 in_process=functools.partial(_task, whole=here), progress="ingest", describe=_describe)
+        return results
+
+
+@dataclass(frozen=True)
+class PartTask:
+    """One chunk range of a large bag, to be read into the part directory ``directory``.
+
+    Plain data: it pickles, to run in a worker process (or on a cluster worker that sees the store).
+    ``bag_bytes`` is the bag's size when it was cut, to refuse a bag that changed since.
+    """
+
+    path: Path
+    chunk_range: ChunkRange
+    directory: Path
+    config: IngestConfig
+    bag_bytes: int
+
+
+@dataclass(frozen=True)
+class PartResult:
+    """What one part's task read: counts, topic statistics, skipped messages and the reader's health.
+
+    ``error`` is set when the part could not be read at all (the bag changed or went away since it
+    was cut, the part directory cannot be written); the whole input then fails and nothing is stored.
+    """
+
+    path: Path
+    index: int
+    directory: Path
+    tally: _Tally
+    topics: dict[str, tuple[int, frozenset[str]]]
+    warnings: tuple[str, ...]
+    damaged: bool
+    seconds: float
+    error: str = ""
+
+
+def _task(task: Path | PartTask, whole: Callable[[Path], IngestResult]) -> IngestResult | PartResult:
+    return ingest_part(task) if isinstance(task, PartTask) else whole(task)
+
+
+def _describe(result: IngestResult | PartResult) -> str:
+    if isinstance(result, PartResult):
+        return f"{Path(result.path).name} part {result.index + 1}" + (" failed" if result.error else "")
+    return f"{Path(result.path).name} {result.status}"
+
+
+def ingest_part(task: PartTask) -> PartResult:
+    """Read one chunk range of a bag into its part directory; never raises for bad input.
+
+    The bag is opened as a whole-bag ingest opens it (same connections, decoders and index warnings);
+    only the range's chunks are read, and the rows go to a :class:`workbench.store.PartWriter`
+    (which first removes what an earlier try of this part left behind).
+    """
+    t0 = time.perf_counter()
+    rng = task.chunk_range
+
+    def failed(message: str) -> PartResult:
+        return PartResult(task.path, rng.index, task.directory, _Tally(), {}, (), True,
+                          time.perf_counter() - t0, one_line(message))
+
+    try:
+        with open_bag(task.path) as reader:
+            if reader.summary.size_bytes != task.bag_bytes:
+                return failed(f"{task.path}: changed while it was being ingested by parts; ingest it again")
+            bag = _BagRead(reader, task.path, task.config, None, None, t0)
+            with PartWriter(task.directory) as writer:
+                tally = bag.read(RunSink(PartRun(writer), task.config, None, bag.types), rng)
+            topics = {topic: (st.n_read, frozenset(st.sources)) for topic, st in bag.stats.items()}
+            return PartResult(task.path, rng.index, task.directory, tally, topics,
+                              tuple(reader.health.warnings), reader.health.damaged, time.perf_counter() - t0)
+    except (BagError, DecodeError, StoreError) as err:
+        return failed(str(err))
+    except OSError as err:
+        return failed(f"{task.path}: {err.strerror or err}")
+
+
+class _SplitIngest:
+    """A large input read by parts, the coordinator's side: its reader, the run's writer, the parts."""
+
+    def __init__(self, path: Path, store: Store, config: IngestConfig, reader: BagReader,
+                 writer: RunWriter, ranges: tuple[ChunkRange, ...], key: InputKey, size_bytes: int,
+                 t0: float) -> None:
+        self.path, self.store, self.config, self.reader, self.writer = path, store, config, reader, writer
+        self.ranges, self.key, self.size_bytes, self.t0 = ranges, key, size_bytes, t0
+        self.bag = _BagRead(reader, path, config, None, None, t0)  # its warnings come first, as in one read
+        self.parts: list[PartResult] = []
+
+    @classmethod
+    def plan(cls, path: Path, store_root: Path, config: IngestConfig, force: bool,
+             stack: ExitStack) -> _SplitIngest | None:
+        """The split of ``path`` when it is larger than ``config.split_bytes`` and has an index to cut
+        by, else None: then :func:`ingest_one` reads it whole (and reports what cannot be read or is
+        stored already). A bag whose index is damaged is read whole too: its health then comes from
+        one recovery scan, not one per part. Reader and writer stay open (on ``stack``) until the merge.
+        """
+        if config.split_bytes <= 0:
+            return None
+        t0 = time.perf_counter()
+        try:
+            files = input_files(path)
+            if files.size_bytes <= config.split_bytes:
+                return None
+            store = Store.open(store_root, create=True)
+            key = InputKey.of(path)
+            cached = None if force else store.lookup_input(key)
+            if cached is not None and store.has_run(cached):
+                return None
+            with ExitStack() as local:
+                reader = local.enter_context(open_bag(path))
+                ranges = reader.chunk_ranges(config.split_bytes)
+                if len(ranges) < 2 or reader.health.damaged:
+                    return None
+                writer = local.enter_context(store.begin_run(files.content_hash(), force=force))
+                if writer.already_committed:
+                    return None
+                plan = cls(path, store, config, reader, writer, ranges, key, files.size_bytes, t0)
+                stack.enter_context(local.pop_all())
+                return plan
+        except (BagError, DecodeError, OSError):
+            return None
+
+    def tasks(self) -> list[PartTask]:
+        return [PartTask(self.path, rng, self.writer.part_dir(rng.index), self.config,
+                         self.reader.summary.size_bytes) for rng in self.ranges]
+
+    def add(self, part: PartResult) -> bool:
+        """Take one part's result; whether every part is back."""
+        self.parts.append(part)
+        return len(self.parts) == len(self.ranges)
+
+    def finish(self, perception: PerceptionConfig | None, push: PushConfig | None) -> IngestResult:
+        """Merge the parts and commit the run, then compute the stages asked for from the stored run."""
+        result = self._merge()
+        if result.run_id is None:
+            return result
+        self.store.remember_input(self.key, result.run_id)
+        note = _complete(self.store, result.run_id, perception, push).removeprefix("; ")
+        return dataclasses.replace(result, message="; ".join(m for m in (result.message, note) if m),
+                                   seconds=time.perf_counter() - self.t0)
+
+    def _merge(self) -> IngestResult:
+        writer, bag = self.writer, self.bag
+        parts = sorted(self.parts, key=lambda p: p.index)
+        failed = next((p for p in parts if p.error), None)
+        if failed is not None:
+            writer.abort()
+            return IngestResult(self.path, "failed", None, failed.error,
+                                seconds=time.perf_counter() - self.t0)
+        tally = _Tally()
+        for part in parts:
+            writer.append_part(part.directory, {"frame_index": tally.n_frames})
+            tally.add(part.tally)
+            for warning in part.warnings:
+                bag.health.warn(warning)
+            bag.health.damaged = bag.health.damaged or part.damaged
+            for topic, (n_read, sources) in part.topics.items():
+                stats = bag.stats[topic]
+                stats.n_read += n_read
+                stats.sources.update(sources)
+        return bag.commit(writer.run_id, writer, tally, self.size_bytes)

@@ -9,12 +9,13 @@ values, is skipped and counted in :class:`MessageFaults` (one health line per to
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import Counter, defaultdict
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from contextlib import ExitStack
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -36,13 +37,13 @@ from workbench.decode import (
 )
 from workbench.features import viewing_copy
 from workbench.io import Connection, Health, RawMessage
-from workbench.store import RunWriter, Store
+from workbench.store import PartWriter, RunWriter, Store, TableData
 
 if TYPE_CHECKING:
     from workbench.app.perception import FeatureSink
 
-__all__ = ["UNDECODABLE", "AlreadyStoredError", "LazyRun", "MessageFaults", "RunSink", "handler_for",
-           "one_line", "skip_reason"]
+__all__ = ["UNDECODABLE", "AlreadyStoredError", "LazyRun", "MessageFaults", "PartRun", "RowTarget", "RunSink",
+           "handler_for", "one_line", "skip_reason"]
 
 
 
@@ -92,11 +93,44 @@ class LazyRun:
         return self._features
 
 
+class Appender(Protocol):
+    """What takes a sink's rows: a run's writer or a part's."""
+
+    def append(self, table: str, columns: TableData) -> None: ...
+
+
+class RowTarget(Protocol):
+    """Where a :class:`RunSink` sends its batches: a run (:class:`LazyRun`) or one part of it."""
+
+    @property
+    def ready(self) -> bool: ...
+
+    def writer(self) -> Appender: ...
+
+
+class PartRun:
+    """One part of a run (a chunk range of a large bag), written by its own task into a part directory."""
+
+    def __init__(self, writer: PartWriter) -> None:
+        self._writer = writer
+
+    @property
+    def ready(self) -> bool:
+        return True
+
+    def writer(self) -> PartWriter:
+        return self._writer
+
+
 class MessageFaults:
-    """Messages skipped while decoding, per topic and reason: counted, with their first log times.
+    """Messages skipped while decoding, per topic and reason: counted, with their earliest log times.
 
     Each (topic, reason) becomes one health line at the end of the input, and makes the run
-    damaged: what was stored is less than what the bag holds.
+    damaged: what was stored is less than what the bag holds. What a line says does not depend on
+    when the skips were found (wrench payloads are decoded a batch at a time): the lines come in the
+    order of their earliest log time and name the :data:`SHOWN` earliest log times and the reason of
+    the earliest message, so the parts of a split bag, once merged (:meth:`merge`), give the whole
+    bag's lines.
     """
 
     SHOWN = 3
@@ -111,13 +145,27 @@ class MessageFaults:
         key = (topic, reason)
         self.counts[key] += 1
         shown = self.stamps.setdefault(key, [])
-        if len(shown) < self.SHOWN:
-            shown.append(log_ns)
-        self.examples.setdefault(key, example)
+        if not shown or log_ns < shown[0]:
+            self.examples[key] = example
+        if len(shown) < self.SHOWN or log_ns < shown[-1]:
+            bisect.insort(shown, log_ns)
+            del shown[self.SHOWN:]
+
+    def merge(self, other: MessageFaults) -> None:
+        """Add the skips counted in ``other`` (another part of the same input)."""
+        for key, count in other.counts.items():
+            self.counts[key] += count
+            shown = self.stamps.setdefault(key, [])
+            theirs = other.stamps[key]
+            if not shown or (theirs and theirs[0] < shown[0]):
+                self.examples[key] = other.examples[key]
+            shown[:] = sorted(shown + theirs)[: self.SHOWN]
 
     def report(self, health: Health, n_read: dict[str, int]) -> None:
-        for (topic, reason), count in self.counts.items():
-            shown = sorted(self.stamps[(topic, reason)])
+        order = sorted(self.counts, key=lambda key: (self.stamps[key][0], key))
+        for topic, reason in order:
+            count = self.counts[(topic, reason)]
+            shown = self.stamps[(topic, reason)]
             times = ", ".join(str(t) for t in shown) + (", ..." if count > len(shown) else "")
             of = f" of {n_read[topic]}" if topic in n_read else ""
             health.damage(f"topic {topic}: {count}{of} message(s) skipped, {reason} "
@@ -130,7 +178,7 @@ _CLOUD_FLUSH_POINTS = 250_000
 class RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
-    def __init__(self, run: LazyRun, config: IngestConfig, features: FeatureSink | None,
+    def __init__(self, run: RowTarget, config: IngestConfig, features: FeatureSink | None,
                  types: MessageTypes) -> None:
         self.run = run
         self.types = types

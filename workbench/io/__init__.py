@@ -11,7 +11,15 @@ from workbench.io.discover import BAG_SUFFIXES, find_bags
 from workbench.io.names import normalize_msgtype
 from workbench.io.reader import BagReader
 from workbench.io.sniff import sniff_format
-from workbench.io.types import READABLE_ENCODINGS, BagFormat, BagSummary, Connection, Health, RawMessage
+from workbench.io.types import (
+    READABLE_ENCODINGS,
+    BagFormat,
+    BagSummary,
+    ChunkRange,
+    Connection,
+    Health,
+    RawMessage,
+)
 
 __all__ = [
     "BAG_SUFFIXES",
@@ -20,6 +28,7 @@ __all__ = [
     "BagFormat",
     "BagReader",
     "BagSummary",
+    "ChunkRange",
     "Connection",
     "Health",
     "RawMessage",

@@ -156,7 +156,7 @@ class Sqlite3Storage(StorageFile):
         def load() -> Iterator[RawMessage]:
             return self._load(conns, None if everything else ids)
 
-        return [Segment(bounds[0], bounds[1], (rank,), load)]
+        return [Segment(bounds[0], bounds[1], (rank,), load, size_bytes=self.path.stat().st_size)]
 
     def _load(self, conns: Mapping[int, Connection], ids: list[int] | None) -> Iterator[RawMessage]:
         where = f" WHERE topic_id IN ({', '.join('?' * len(ids))})" if ids else ""

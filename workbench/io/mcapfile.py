@@ -195,6 +195,7 @@ class McapStorage(StorageFile):
             ]
             compressions = {index.compression for index in summary.chunk_indexes}
         else:
+            self.splittable = False
             compressions = self._walk()
         stats = summary.statistics if summary is not None else None
         if stats is not None:
@@ -338,7 +339,7 @@ class McapStorage(StorageFile):
                 continue
             fetch = self._fetcher(block, conns) if block.compression in _PREFETCHED else None
             segments.append(Segment(block.start_ns, block.end_ns, (rank, block.offset),
-                                    self._loader(block, conns), fetch))
+                                    self._loader(block, conns), fetch, block.length))
         return segments
 
     def _loader(self, block: _Block, conns: dict[int, Connection]) -> Loader:

@@ -1,4 +1,11 @@
-"""The interface every bag reader offers: summary, connections, health and raw messages in time order."""
+"""The interface every bag reader offers: summary, connections, health and raw messages in time order.
+
+A bag can also be cut into :class:`ChunkRange` parts that separate tasks read by themselves
+(:meth:`BagReader.chunk_ranges`, then ``messages(chunk_range=...)``). The idea is ros_hadoop's
+``RosbagInputFormat`` (github.com/valtech/ros_hadoop), which splits one ROS 1 bag into Hadoop/Spark
+input splits by the chunk-info records of its index; here the same cut serves ROS 1 chunk indexes,
+MCAP chunk indexes and the storage files of a split rosbag2 bag.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +16,8 @@ from types import TracebackType
 from typing import Self
 
 from workbench.core.errors import BagError
-from workbench.io.types import BagSummary, Connection, Health, RawMessage
+from workbench.io.timeline import Segment, in_time_order, overlap_groups
+from workbench.io.types import BagSummary, ChunkRange, Connection, Health, RawMessage
 
 __all__ = ["BagReader"]
 
@@ -59,16 +67,67 @@ class BagReader(ABC):
         """Close files and remove temporary data."""
 
     @abstractmethod
-    def _read(self, selected: Sequence[Connection]) -> Iterator[RawMessage]:
-        """Yield the messages of ``selected`` (non-empty, all from this bag) in log-time order."""
+    def _segments(self, selected: Sequence[Connection]) -> list[Segment]:
+        """The segments (chunks, storage files) holding messages of ``selected`` (all from this bag);
+        a segment's ``rank`` must not depend on ``selected``."""
 
-    def messages(self, connections: Iterable[Connection] | None = None) -> Iterator[RawMessage]:
+    def _splittable(self) -> bool:
+        """Whether the bag has an index its segments come from (see :meth:`chunk_ranges`)."""
+        return False
+
+    def _read(self, selected: Sequence[Connection],
+              keys: frozenset[tuple[int, ...]] | None) -> Iterator[RawMessage]:
+        """Yield the messages of ``selected`` (non-empty, all from this bag) in log-time order, only
+        those of the segments ranked in ``keys`` unless it is None."""
+        segments = self._segments(selected)
+        if keys is not None:
+            segments = [s for s in segments if s.rank in keys]
+        return in_time_order(segments)
+
+    def chunk_ranges(self, target_bytes: int) -> tuple[ChunkRange, ...]:
+        """Cut the bag into ranges of whole segments of about ``target_bytes`` each, in log-time order.
+
+        Ranges are made of whole overlap groups (:func:`workbench.io.timeline.overlap_groups`): chunks
+        whose log times interleave stay together, so reading the ranges one after the other gives
+        exactly the messages, and the order, of one read of the whole bag. A range is closed once it
+        holds at least ``target_bytes``. One range (``whole``) when ``target_bytes`` is 0 or less,
+        when the bag is no larger than that, or when the bag has no index to cut by (a ROS 1 bag or
+        MCAP file read by scanning because its index or summary is missing or damaged, a single
+        sqlite3 file, a file-compressed rosbag2 bag): such a bag is read by one task as before.
+        """
+        segments = self._segments(self.connections) if self.connections else []
+        total = sum(s.size_bytes for s in segments)
+        start = min((s.start_ns for s in segments), default=None)
+        end = max((s.end_ns for s in segments), default=None)
+        whole = (ChunkRange(0, 1, None, total, start, end),)
+        if target_bytes <= 0 or total <= target_bytes or not self._splittable():
+            return whole
+        parts: list[list[Segment]] = []
+        size = 0
+        for group in overlap_groups(segments):
+            if not parts or size >= target_bytes:
+                parts.append([])
+                size = 0
+            parts[-1].extend(group)
+            size += sum(s.size_bytes for s in group)
+        if len(parts) < 2:
+            return whole
+        return tuple(
+            ChunkRange(i, len(parts), tuple(s.rank for s in part), sum(s.size_bytes for s in part),
+                       min(s.start_ns for s in part), max(s.end_ns for s in part))
+            for i, part in enumerate(parts)
+        )
+
+    def messages(self, connections: Iterable[Connection] | None = None, *,
+                 chunk_range: ChunkRange | None = None) -> Iterator[RawMessage]:
         """Yield raw messages in log-time order.
 
         Args:
             connections: the connections to read (from :attr:`connections`). ``None`` reads every
                 readable connection; connections with an unsupported encoding are then skipped with a
                 health warning. Naming such a connection explicitly yields its raw payloads anyway.
+            chunk_range: only the messages of this range (from :meth:`chunk_ranges` of this bag);
+                ``None`` or a ``whole`` range reads the whole bag.
 
         Yields:
             :class:`RawMessage` with ``data`` a :class:`memoryview` of the stored payload.
@@ -82,7 +141,8 @@ class BagReader(ABC):
         selected = self._select(connections)
         if not selected:
             return iter(())
-        return self._counted(self._read(selected))
+        keys = None if chunk_range is None or chunk_range.keys is None else frozenset(chunk_range.keys)
+        return self._counted(self._read(selected, keys))
 
     def _select(self, connections: Iterable[Connection] | None) -> list[Connection]:
         if connections is None:

@@ -27,7 +27,7 @@ from workbench.io.compression import decompress, decompress_partial
 from workbench.io.names import normalize_msgtype
 from workbench.io.reader import BagReader
 from workbench.io.sniff import ROS1_MAGIC
-from workbench.io.timeline import Segment, in_time_order
+from workbench.io.timeline import Segment
 from workbench.io.types import BagSummary, Connection, RawMessage
 
 __all__ = ["Ros1Reader"]
@@ -333,6 +333,7 @@ class Ros1Reader(BagReader):
                            f"by scanning the file{note}")
 
     def _finish(self, indexed: bool) -> None:
+        self._indexed = indexed
         counts: Counter[int] = Counter()
         for chunk in self._chunks:
             counts.update(chunk.counts)
@@ -357,14 +358,17 @@ class Ros1Reader(BagReader):
 
     # -- reading -----------------------------------------------------------------------------
 
-    def _read(self, selected: Sequence[Connection]) -> Iterator[RawMessage]:
+    def _splittable(self) -> bool:
+        return self._indexed
+
+    def _segments(self, selected: Sequence[Connection]) -> list[Segment]:
         conns = {conn.id: conn for conn in selected}
-        segments = [
-            Segment(chunk.start_ns, chunk.end_ns, (chunk.pos,), self._loader(chunk, conns))
+        return [
+            Segment(chunk.start_ns, chunk.end_ns, (chunk.pos,), self._loader(chunk, conns),
+                    size_bytes=chunk.data_len)
             for chunk in self._chunks
             if not conns.keys().isdisjoint(chunk.counts)
         ]
-        return in_time_order(segments)
 
     def _loader(self, chunk: _Chunk, conns: dict[int, Connection]) -> Callable[[], Iterator[RawMessage]]:
         def load() -> Iterator[RawMessage]:

@@ -37,7 +37,7 @@ from workbench.io.metadata import KNOWN_VERSIONS, Rosbag2Metadata, read_metadata
 from workbench.io.reader import BagReader
 from workbench.io.sniff import MCAP_MAGIC, SQLITE_MAGIC, has_bag_magic, read_head
 from workbench.io.storage import StorageFile, StorageTopic
-from workbench.io.timeline import Segment, in_time_order
+from workbench.io.timeline import Segment
 from workbench.io.types import BagFormat, BagSummary, Connection, RawMessage
 
 __all__ = ["STORAGES", "McapReader", "Rosbag2Reader"]
@@ -297,14 +297,22 @@ class Rosbag2Reader(BagReader):
 
     # -- reading -----------------------------------------------------------------------------
 
-    def _read(self, selected: Sequence[Connection]) -> Iterator[RawMessage]:
+    def _splittable(self) -> bool:
+        # A file-compressed bag is decompressed whole at open: each task of a split would do it again.
+        return self._tmp is None and all(storage.splittable for storage in self._storages)
+
+    def _segments(self, selected: Sequence[Connection]) -> list[Segment]:
         ids = {conn.id for conn in selected}
         segments: list[Segment] = []
         for rank, (storage, mapping) in enumerate(zip(self._storages, self._maps, strict=True)):
             wanted = {sid: conn for sid, conn in mapping.items() if conn.id in ids}
             if wanted:
                 segments.extend(storage.segments(wanted, rank))
-        messages = in_time_order(segments)
+        return segments
+
+    def _read(self, selected: Sequence[Connection],
+              keys: frozenset[tuple[int, ...]] | None) -> Iterator[RawMessage]:
+        messages = super()._read(selected, keys)
         return self._decompressed(messages) if self._message_zstd else messages
 
     def _decompressed(self, messages: Iterator[RawMessage]) -> Iterator[RawMessage]:

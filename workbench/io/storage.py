@@ -38,6 +38,9 @@ class StorageFile(ABC):
 
     storage: str
     """``"sqlite3"`` or ``"mcap"``."""
+    splittable: bool = True
+    """Whether the segments come from an index (an MCAP summary's chunk indexes; a sqlite3 file is one
+    segment), so that a bag can be cut between them; False for an MCAP file read by walking it."""
 
     def __init__(self, path: Path, health: Health, shown_path: Path | None = None, *,
                  count: bool = False) -> None:

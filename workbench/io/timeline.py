@@ -23,7 +23,7 @@ from typing import Final
 
 from workbench.io.types import RawMessage
 
-__all__ = ["PREFETCH", "Loader", "Segment", "in_time_order"]
+__all__ = ["PREFETCH", "Loader", "Segment", "in_time_order", "overlap_groups"]
 
 _LOG_TIME = attrgetter("log_time_ns")
 
@@ -42,6 +42,8 @@ class Segment:
     ``fetch``, when given, is the first part of ``load`` and returns the rest: ``fetch()()`` yields
     what ``load()`` yields. It may run in another thread ahead of time, so it must only read (no
     health records, no shared state; problems are reported by the loader it returns).
+    ``rank`` also names the segment within its bag (a chunk range lists the ranks it holds);
+    ``size_bytes`` is what it occupies in the file (to cut a bag into ranges of about a size).
     """
 
     start_ns: int
@@ -49,6 +51,7 @@ class Segment:
     rank: tuple[int, ...]
     load: Loader
     fetch: Callable[[], Loader] | None = None
+    size_bytes: int = 0
 
 
 def _drain(loaders: list[Loader]) -> Iterator[RawMessage]:
@@ -57,8 +60,12 @@ def _drain(loaders: list[Loader]) -> Iterator[RawMessage]:
     return heapq.merge(*(load() for load in loaders), key=_LOG_TIME)
 
 
-def _groups(segments: Iterable[Segment]) -> list[list[Segment]]:
-    """Sorted segments cut into groups that overlap in time (consecutive groups do not)."""
+def overlap_groups(segments: Iterable[Segment]) -> list[list[Segment]]:
+    """Sorted segments cut into groups that overlap in time (consecutive groups do not).
+
+    Every log time of a group is at most every log time of the next one, so reading the groups one
+    after the other gives the same order as reading them all at once; leaving segments out (fewer
+    connections read) only cuts groups finer, never joins two."""
     groups: list[list[Segment]] = []
     group_end = 0
     for segment in sorted(segments, key=lambda s: (s.start_ns, s.rank)):
@@ -73,7 +80,7 @@ def _groups(segments: Iterable[Segment]) -> list[list[Segment]]:
 
 def in_time_order(segments: Iterable[Segment]) -> Iterator[RawMessage]:
     """Yield the messages of all ``segments`` in log-time order."""
-    groups = _groups(segments)
+    groups = overlap_groups(segments)
     if sum(1 for group in groups for s in group if s.fetch is not None) < 2:
         for group in groups:
             yield from _drain([s.load for s in group])

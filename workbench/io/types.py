@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["READABLE_ENCODINGS", "BagFormat", "BagSummary", "Connection", "Health", "RawMessage"]
+__all__ = ["READABLE_ENCODINGS", "BagFormat", "BagSummary", "ChunkRange", "Connection", "Health",
+           "RawMessage"]
 
 BagFormat = Literal["ros1", "ros2-sqlite3", "ros2-mcap", "mcap"]
 """``ros1``: rosbag v2.0 file; ``ros2-sqlite3`` / ``ros2-mcap``: rosbag2 storage (directory with
@@ -87,3 +88,28 @@ class BagSummary:
     end_ns: int | None
     n_announced: int | None
     library: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class ChunkRange:
+    """A part of one bag that a task can read by itself: whole chunks (ROS 1, MCAP) or storage files.
+
+    ``index`` of ``count`` ranges, in log-time order: every log time in range ``i`` is at most every
+    log time in range ``i + 1``, so reading the ranges one after the other yields the bag's messages
+    in the order a whole-bag read does, each exactly once. ``keys`` are the ranks of the reader's
+    segments (:class:`workbench.io.timeline.Segment`) in the range, ``None`` for the whole bag;
+    ``size_bytes`` is what those segments occupy in the file(s); ``start_ns`` / ``end_ns`` bound
+    their log times (``None`` for an empty bag). Plain data: it pickles, to be sent to a worker.
+    """
+
+    index: int
+    count: int
+    keys: tuple[tuple[int, ...], ...] | None
+    size_bytes: int
+    start_ns: int | None
+    end_ns: int | None
+
+    @property
+    def whole(self) -> bool:
+        """Whether this range is the whole bag (the bag was not split)."""
+        return self.keys is None

@@ -84,7 +84,7 @@ from workbench.store.schemas import (
 )
 from workbench.store.store import ExportFormat, Store
 from workbench.store.views import RUN_NAMES_VIEW, QueryRefusedError, check_read_only, sql_list, sql_string
-from workbench.store.writer import RunWriter
+from workbench.store.writer import PartWriter, RunWriter
 
 __all__ = [
     "BAG_SUFFIXES",
@@ -113,6 +113,7 @@ __all__ = [
     "ModelEntry",
     "ModelNameError",
     "ModelRegistry",
+    "PartWriter",
     "Problem",
     "QueryRefusedError",
     "RunName",

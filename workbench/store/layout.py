@@ -8,6 +8,7 @@
         <table>.parquet                        one file per run-scope table
     <root>/features/<config_hash>/<run_id>/    derived tables for one feature config, same structure
     <root>/staging/<stem>[.old|.deleted]       in-progress writes; units being replaced or deleted
+    <root>/staging/<run_id>/parts/<index>/     the tables of one part of a run being written by parts
     <root>/locks/<stem>.lock                   flock held while <stem> is written, replaced or deleted
     <root>/inputs.sqlite                       (realpath, size, mtime_ns) -> run_id cache
     <root>/labels.sqlite                       append-only label events (see workbench.store.labels)
@@ -46,6 +47,8 @@ __all__ = [
     "model_file",
     "model_row_file",
     "models_dir",
+    "part_path",
+    "parts_path",
     "run_dir",
     "runs_dir",
     "staging_dir",
@@ -73,6 +76,10 @@ LAYOUT: Final[dict[str, tuple[str, str]]] = {
                                         "has no rows)"),
     "staging": ("staging/{stem}", "an in-progress write; removed on abort; swept when the store is opened "
                                   "for writing and the unit's lock is free (its writer died)"),
+    "staging_part": ("staging/{stem}/parts/{index}/", "the tables of one part of a run written by parts (a "
+                                                      "chunk range of a large bag read by its own task); "
+                                                      "merged into the run and removed before its commit, "
+                                                      "swept with the staging directory it is in"),
     "staging_old": ("staging/{stem}.old", "a unit being replaced (where directories cannot be exchanged "
                                           "atomically); put back by the sweeper if the replace died"),
     "staging_deleted": ("staging/{stem}.deleted", "a unit being deleted, awaiting removal"),
@@ -181,6 +188,16 @@ def manifest_path(unit: Path) -> Path:
 
 def table_file(unit: Path, table: str) -> Path:
     return unit / f"{table}.parquet"
+
+
+def parts_path(staging: Path) -> Path:
+    """``staging/<stem>/parts``: where the parts of a run being written by parts live until its commit."""
+    return staging / "parts"
+
+
+def part_path(staging: Path, index: int) -> Path:
+    """``staging/<stem>/parts/<index>`` (index zero-padded, so that names sort in part order)."""
+    return parts_path(staging) / f"{index:06d}"
 
 
 def damaged_path(root: Path, stem: str, ns: int) -> Path:

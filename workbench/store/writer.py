@@ -5,6 +5,15 @@ group, so memory stays bounded whatever the size of the input. Row groups are en
 a helper thread (Arrow releases the GIL meanwhile), one at a time, so the caller goes on producing
 rows on the other core. :meth:`RunWriter.commit` makes the unit visible in one rename; until then
 (and after an abort, a crash or a SIGKILL) nothing of it is.
+
+A run can also be written by parts (a large bag cut into chunk ranges, each read by its own task,
+possibly in another process or on another machine of a shared store): the writer of the run, held
+by the coordinating process with the run's lock, hands each task a directory inside its own staging
+directory (:meth:`RunWriter.part_dir`); the task writes its rows there with a :class:`PartWriter`;
+:meth:`RunWriter.append_part` then streams each part's rows into the run, in part order, and the
+commit removes the parts before it publishes. A kill before the commit leaves only staging, which
+the next writer of the run (or the sweep of the next writable open) removes: never a half run, and a
+re-run starts clean. A part written twice (a task retried after its worker died) starts over.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ from types import TracebackType
 from typing import Final
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from workbench.core.errors import StoreError
@@ -29,7 +39,7 @@ from workbench.store.batch import TableData, to_table
 from workbench.store.lock import FileLock
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, Scope, TableSchema, tables_in_scope
 
-__all__ = ["ROW_GROUP_BYTES", "ROW_GROUP_ROWS", "RunWriter", "recover_unit"]
+__all__ = ["ROW_GROUP_BYTES", "ROW_GROUP_ROWS", "PartWriter", "RunWriter", "recover_unit"]
 
 ROW_GROUP_ROWS: Final = 262_144
 """Rows buffered per table before a row group is written (also the largest row group)."""
@@ -254,6 +264,34 @@ class RunWriter:
         """Rows appended so far, per table."""
         return {name: sink.rows for name, sink in self._sinks.items()}
 
+    def part_dir(self, index: int) -> Path:
+        """Where part ``index`` of this run is written (:class:`PartWriter`); inside the run's staging
+        directory, so it lives under the run's lock and goes with it."""
+        self._check_open()
+        if self.scope_key is not None:
+            raise StoreError(f"{self._what()}: only runs are written by parts")
+        return layout.part_path(self._staging, index)
+
+    def append_part(self, directory: Path, shift: dict[str, int] | None = None) -> None:
+        """Stream the rows a :class:`PartWriter` left in ``directory`` into this run, table by table
+        in file order, adding ``shift[column]`` to that integer column where a table has it (the
+        frame index of a later part starts where the earlier parts' frames end)."""
+        self._check_open()
+        for path in sorted(directory.glob("*.parquet")):
+            try:
+                source = pq.ParquetFile(path)
+                for group in range(source.num_row_groups):
+                    data = source.read_row_group(group)
+                    data = data.drop_columns([c for c in ("run_id",) if c in data.column_names])
+                    for column, by in (shift or {}).items():
+                        if by and column in data.column_names:
+                            where = data.column_names.index(column)
+                            step = pa.scalar(by, data.schema.field(column).type)
+                            data = data.set_column(where, column, pc.add(data[column], step))
+                    self.append(path.stem, data)
+            except (OSError, pa.ArrowException) as err:
+                raise StoreError(f"cannot read the part file {path} of {self._what()} ({err})") from err
+
     # -- commit / abort --------------------------------------------------------------------------
 
     def commit(self) -> None:
@@ -263,6 +301,7 @@ class RunWriter:
         """
         self._check_open()
         try:
+            remove_tree(layout.parts_path(self._staging))
             tables = self._finish_files()
             manifest = {
                 "format": MANIFEST_FORMAT,
@@ -363,3 +402,77 @@ class RunWriter:
     def __repr__(self) -> str:
         state = "committed" if self.committed else "closed" if self._closed else "open"
         return f"RunWriter({self._what()}, {state})"
+
+
+class PartWriter:
+    """Writes the run-scope rows of one part of a run into ``directory`` (from :meth:`RunWriter.part_dir`).
+
+    Same checks as :meth:`RunWriter.append` (rows are validated against the table schemas here, in
+    the task that produces them), same bounded buffering; no lock and no commit of its own: the run's
+    writer holds the lock and adopts the part (:meth:`RunWriter.append_part`). Whatever was in
+    ``directory`` is removed first, so a retried task writes its part afresh. Use it as a context
+    manager: :meth:`close` on success; an exception leaves the directory to the run's writer, which
+    removes it with the rest of its staging.
+    """
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = Path(directory)
+        remove_tree(self.directory)
+        try:
+            self.directory.mkdir(parents=True)
+        except OSError as err:
+            raise StoreError(f"cannot create the part directory {self.directory} ({err.strerror}); "
+                             "is the run still being written?") from err
+        self._sinks: dict[str, _TableSink] = {}
+        self._background = _Background()
+        self._closed = False
+
+    def append(self, table: str, columns: TableData) -> None:
+        """Validate one batch of rows of a run-scope ``table`` and stream it to the part's file."""
+        if self._closed:
+            raise StoreError(f"part writer for {self.directory} is closed")
+        schema = TABLES.get(table)
+        if schema is None or schema.scope != "run":
+            raise StoreError(f"table {table!r} is not a run table; a part holds run tables only")
+        data = to_table(schema, columns, fill={"run_id": "part"})
+        sink = self._sinks.get(table)
+        if sink is None:
+            sink = _TableSink(schema, layout.table_file(self.directory, table), self._background)
+            self._sinks[table] = sink
+        try:
+            sink.add(data)
+        except OSError as err:
+            raise StoreError(f"cannot write {sink.path} ({err.strerror}); is the disk full?") from err
+
+    @property
+    def rows(self) -> dict[str, int]:
+        """Rows appended so far, per table."""
+        return {name: sink.rows for name, sink in self._sinks.items()}
+
+    def close(self) -> None:
+        """Write every table's last rows and close the files."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            for sink in self._sinks.values():
+                sink.flush()
+            for sink in self._sinks.values():
+                sink.close()
+        except OSError as err:
+            raise StoreError(f"cannot write the part {self.directory} ({err.strerror})") from err
+        finally:
+            self._background.shutdown()
+
+    def __enter__(self) -> PartWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc_type is None:
+            self.close()
+            return
+        self._closed = True
+        for sink in self._sinks.values():
+            sink.discard()
+        self._background.shutdown()
