@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from mcap.writer import CompressionType, IndexType, Writer
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
@@ -95,6 +97,27 @@ def write_rosbag2(path: Path, sent: Sequence[Sent], storage: str = "sqlite3",
             if s.topic not in conns:
                 conns[s.topic] = writer.add_connection(s.topic, s.msgtype, typestore=ROS2_STORE)
             writer.write(conns[s.topic], s.log_time_ns, s.data)
+    return path
+
+
+def join_rosbag2(path: Path, parts: Sequence[Sequence[Sent]], storage: str = "sqlite3") -> Path:
+    """One rosbag2 bag at ``path`` whose storage files ``split_<i>`` hold ``parts[i]`` (rosbags cannot
+    split a bag, so one bag per part is written and their files joined under one metadata.yaml)."""
+    suffix = "db3" if storage == "sqlite3" else "mcap"
+    written = [write_rosbag2(path.with_name(f"{path.name}-part{i}"), sent, storage)
+               for i, sent in enumerate(parts)]
+    path.mkdir()
+    for i, part in enumerate(written):
+        shutil.move(part / f"{part.name}.{suffix}", path / f"split_{i}.{suffix}")
+    meta = yaml.safe_load((written[0] / "metadata.yaml").read_text())
+    info = meta["rosbag2_bagfile_information"]
+    info["relative_file_paths"] = [f"split_{i}.{suffix}" for i in range(len(parts))]
+    info["files"] = []
+    info["message_count"] = sum(len(sent) for sent in parts)
+    for entry in info["topics_with_message_count"]:
+        name = entry["topic_metadata"]["name"]
+        entry["message_count"] = sum(1 for sent in parts for s in sent if s.topic == name)
+    (path / "metadata.yaml").write_text(yaml.safe_dump(meta))
     return path
 
 

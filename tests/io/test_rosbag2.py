@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
 import yaml
-from bagfiles import in_time_order, listing, sample_messages, write_rosbag2
+from bagfiles import in_time_order, join_rosbag2, listing, sample_messages, write_rosbag2
 
 from workbench.core.errors import BagError
 from workbench.io import open_bag
@@ -49,24 +48,10 @@ def test_file_compression_is_undone_in_a_temporary_directory_removed_on_close(tm
 
 
 def _split(tmp_path: Path, storage: str, overlap: bool) -> tuple[Path, list[tuple[str, str, int, bytes]]]:
-    """Two storage files under one metadata.yaml (rosbags cannot split, so two bags are joined)."""
+    """Two storage files under one metadata.yaml."""
     first = sample_messages(ros1=False, n=20)
     second = sample_messages(ros1=False, n=20, start_ns=first[5].log_time_ns if overlap else 2 * 10**18)
-    suffix = "db3" if storage == "sqlite3" else "mcap"
-    parts = [write_rosbag2(tmp_path / f"part{i}", sent, storage) for i, sent in enumerate((first, second))]
-    bag = tmp_path / "split"
-    bag.mkdir()
-    for i, part in enumerate(parts):
-        shutil.move(part / f"{part.name}.{suffix}", bag / f"split_{i}.{suffix}")
-    meta = yaml.safe_load((parts[0] / "metadata.yaml").read_text())
-    info = meta["rosbag2_bagfile_information"]
-    info["relative_file_paths"] = [f"split_{i}.{suffix}" for i in range(2)]
-    info["files"] = []
-    info["message_count"] = len(first) + len(second)
-    for entry in info["topics_with_message_count"]:
-        entry["message_count"] *= 2
-    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
-    return bag, in_time_order(first + second)
+    return join_rosbag2(tmp_path / "split", [first, second], storage), in_time_order(first + second)
 
 
 @pytest.mark.parametrize("storage", ["sqlite3", "mcap"])

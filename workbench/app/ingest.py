@@ -173,16 +173,21 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
         if result.status == "exists" and result.run_id is not None:
             result = dataclasses.replace(
                 result, message=result.message + _complete(store, result.run_id, perception, push))
-        if push is not None and result.status in ("ingested", "damaged") and result.n_wrench:
-            [pushes] = compute_push_events(store_root, push, [run_id.result()], force=True)
-            result = dataclasses.replace(result, n_pushes=pushes.n_events,
-                                         warnings=result.warnings + pushes.warnings)
-        return result
+        return _with_pushes(result, store_root, push)
     except (BagError, DecodeError) as err:
         return IngestResult(path, "failed", None, one_line(str(err)), seconds=time.perf_counter() - t0)
     except OSError as err:
         return IngestResult(path, "failed", None, one_line(f"{path}: {err.strerror or err}"),
                             seconds=time.perf_counter() - t0)
+
+
+def _with_pushes(result: IngestResult, store_root: Path, push: PushConfig | None) -> IngestResult:
+    """``result`` with the push events of its freshly stored run detected (under ``push``)."""
+    if push is None or result.status not in ("ingested", "damaged") or not result.n_wrench:
+        return result
+    assert result.run_id is not None
+    [pushes] = compute_push_events(store_root, push, [result.run_id], force=True)
+    return dataclasses.replace(result, n_pushes=pushes.n_events, warnings=result.warnings + pushes.warnings)
 
 
 def _complete(store: Store, run_id: str, perception: PerceptionConfig | None, push: PushConfig | None
@@ -568,7 +573,8 @@ class _SplitIngest:
         if result.run_id is None:
             return result
         self.store.remember_input(self.key, result.run_id)
-        note = _complete(self.store, result.run_id, perception, push).removeprefix("; ")
+        note = _complete(self.store, result.run_id, perception, None).removeprefix("; ")
+        result = _with_pushes(result, self.store.root, push)
         return dataclasses.replace(result, message="; ".join(m for m in (result.message, note) if m),
                                    seconds=time.perf_counter() - self.t0)
 
