@@ -121,11 +121,9 @@ def test_a_bag_read_by_chunk_ranges_gives_the_whole_bag_tables(bags: dict[str, P
     _assert_same(tmp_path / "whole", tmp_path / "split")
 
 
-def test_parts_read_in_this_process_give_the_same_run(bags: dict[str, Path], tmp_path: Path) -> None:
-    _ingest(bags["ros1"], tmp_path / "whole", 0, jobs=1)
-    _, items = _ingest(bags["ros1"], tmp_path / "split", SPLIT, jobs=1)
-    assert sum(" part " in i for i in items) >= 2
-    _assert_same(tmp_path / "whole", tmp_path / "split")
+def test_with_one_worker_a_large_bag_is_read_whole(bags: dict[str, Path], tmp_path: Path) -> None:
+    _, items = _ingest(bags["ros1"], tmp_path / "one", SPLIT, jobs=1)
+    assert not any(" part " in i for i in items)
 
 
 def test_a_bag_with_a_damaged_chunk_has_the_same_health_split_or_not(bags: dict[str, Path],
@@ -182,7 +180,7 @@ def test_a_merge_that_fails_leaves_no_run_and_no_parts(bags: dict[str, Path], tm
 
     monkeypatch.setattr(ingest_module._SplitIngest, "_merge", broken)
     with pytest.raises(KeyboardInterrupt):
-        _ingest(bags["ros1"], tmp_path / "split", SPLIT, jobs=1)
+        _ingest(bags["ros1"], tmp_path / "split", SPLIT)
     store = Store.open(tmp_path / "split", create=True)
     assert store.run_ids() == []
     assert not any((tmp_path / "split" / "staging").iterdir())

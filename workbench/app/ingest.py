@@ -403,8 +403,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
     frame with that config (``None``: decoded data only; ``workbench features`` can add them later);
     ``push`` detects the push events of each run's force stream (``workbench push-events`` later).
-    A bag larger than ``config.split_bytes`` is read by one task per chunk range, merged into one run
-    (see the module docstring).
+    With ``jobs > 1`` a bag larger than ``config.split_bytes`` is read by one task per chunk range,
+    merged into one run (see the module docstring).
     """
     bags = find_bags(list(paths))
     check_topics(bags, config.topics)
@@ -414,8 +414,9 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     # One bag at a time here: its frames' features then use the worker processes instead.
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
     with ExitStack() as stack:
-        splits = {bag: plan for bag in bags
-                  if (plan := _SplitIngest.plan(bag, store_root, config, force, stack)) is not None}
+        # Parts pay off only when they run side by side: with one worker a bag is read whole.
+        splits = {bag: plan for bag in bags if jobs > 1
+                  and (plan := _SplitIngest.plan(bag, store_root, config, force, stack)) is not None}
         if not splits:
             return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
                             describe=_describe)
