@@ -67,10 +67,28 @@ def test_the_lock_is_for_linux_x86_64_and_python_3_11_with_hashes() -> None:
         assert all(str(w["hash"]).startswith("sha256:") for w in wheels), name
 
 
+def _setup_extras() -> list[str]:
+    """The extras scripts/setup.sh installs (``uv sync ... --extra NAME ...``)."""
+    import re
+
+    text = (ROOT / "scripts" / "setup.sh").read_text(encoding="utf-8")
+    sync = next(line for line in text.splitlines() if "uv sync" in line)
+    return re.findall(r"--extra (\S+)", sync)
+
+
+def test_set_up_installs_every_extra_of_the_project() -> None:
+    import tomllib
+
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    assert sorted(_setup_extras()) == sorted(declared["optional-dependencies"])
+
+
 def _locked_for_this_interpreter() -> dict[str, str]:
-    """name -> version of every package the lock installs here (runtime + dev, markers evaluated)."""
+    """name -> version of every package the lock installs here (runtime + the extras set-up installs,
+    markers evaluated)."""
     uv = Path(sys.prefix) / "bin" / "uv"
-    cmd = [str(uv), "export", "--frozen", "--extra", "dev", "--no-emit-project", "--no-hashes", "--no-header",
+    extras = [arg for name in _setup_extras() for arg in ("--extra", name)]
+    cmd = [str(uv), "export", "--frozen", *extras, "--no-emit-project", "--no-hashes", "--no-header",
            "--no-annotate"]
     out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True)
     pins: dict[str, str] = {}

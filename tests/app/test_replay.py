@@ -237,3 +237,69 @@ def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud
     assert rep.result.params.physics.mu_static < 0.4  # towards the true 0.3 (see issue 8's note)
     assert rep.held_out_after < rep.held_out_before
     assert f"mu_static = {rep.result.params.physics.mu_static!r}\n" in (out / "calibrated.toml").read_text()
+
+
+@pytest.mark.slow
+def test_a_likelihood_calibration_gives_a_posterior_and_a_file_to_draw_ensembles_from(
+        campaign: Path, tmp_path: Path) -> None:
+    from workbench.app.calibrate import calibrate_by_likelihood
+    from workbench.replay import NOMINAL_PRIORS, load_params, load_priors
+
+    ids = Store.open(campaign).run_ids()
+    out = tmp_path / "cal.toml"
+    # Two twins per run and a coarse search (7 values, one halving): the mechanics, not the precision
+    # (issue 17's note has the 5 % recoveries of 0.35, 0.45 and 0.55 with 8 twins over 14 runs).
+    rep = calibrate_by_likelihood(campaign, ids[:4], ReplayParams(), ["physics.mu_static"], out,
+                                  held_out=ids[4:], truth=True, jobs=2, k=2, resolution=0.5)
+    post = rep.posterior
+    lo, hi = post.interval["physics.mu_static"]
+    assert lo < post.mean["physics.mu_static"] < hi
+    assert 0.25 < post.mean["physics.mu_static"] < 0.6  # the campaign's friction is 0.4
+    assert len(post.path) == 9
+    assert post.runs == tuple(ids[:4])
+    assert rep.held_out_runs == tuple(ids[4:])
+    assert rep.held_out_nominal is not None
+    assert rep.held_out_calibrated is not None
+    assert rep.held_out_calibrated.n == 2
+    assert load_params(out).physics.mu_static == pytest.approx(post.mean["physics.mu_static"])
+    assert load_priors(out).mu_sigma > NOMINAL_PRIORS.mu_sigma  # the posterior's spread added
+    assert "posterior mean" in out.read_text()
+
+
+@pytest.mark.parametrize("json_out", [False, True])
+def test_the_command_prints_a_posterior(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        json_out: bool) -> None:
+    from workbench.app.calibrate import LikelihoodCalibration, held_out_score
+    from workbench.replay import NOMINAL_PRIORS, Posterior, RunLikelihood
+
+    name = "physics.mu_static"
+    post = Posterior((name,), {name: 0.452}, {name: 0.011}, {name: 0.024}, {name: (0.431, 0.474)},
+                     {name: 0.45}, ReplayParams().with_values({name: 0.452}), "ensemble likelihood", 8, 0, (),
+                     ("r1", "r2"), {})
+    run = RunLikelihood("r3", -3.0, -2.5, -0.5, 8, 0.875, True, 12.0, 9.0)
+    rep = LikelihoodCalibration(post, tmp_path / "cal.toml", NOMINAL_PRIORS, ("r1", "r2"), ("r3",),
+                                held_out_score([run]), held_out_score([run]), "truth")
+    seen: list[ReplaySetup] = []
+
+    def run_replay(store: Path, setup: ReplaySetup) -> ReplayResult:
+        seen.append(setup)
+        return ReplayResult(likelihood=rep)
+
+    monkeypatch.setattr(app_replay, "run_replay", run_replay)
+    app = typer.Typer()
+    register(app)
+    app.command("noop")(lambda: None)
+    flags = ["--calibrate", "--ensemble", "8", *(["--json"] if json_out else [])]
+    res = CliRunner().invoke(app, ["replay", *flags], standalone_mode=False)
+    assert res.exception is None, res.output
+    assert res.return_value == 0
+    assert (seen[0].objective, seen[0].ensemble) == ("likelihood", 8)
+    if json_out:
+        doc = json.loads(res.stdout)
+        assert doc["posterior"][name] == {"mean": 0.452, "sd": 0.011, "sd_log": 0.024,
+                                          "interval_95": [0.431, 0.474], "mode": 0.45}
+        assert doc["held_out_calibrated"]["p_moved_right_side"] == 1
+    else:
+        assert res.stdout.splitlines()[0] == ("physics.mu_static: posterior mean 0.452 (sd 0.011), 95 % "
+                                              "interval [0.431, 0.474], mode 0.45")
+        assert "held-out (1 runs, truth twins), nominal: mean log-likelihood -3.00 per run" in res.stdout

@@ -140,6 +140,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("replay", "--jobs"): [ReplaySetup().jobs],
         ("replay", "--out"): [ReplaySetup().out],
         ("replay", "--seed"): [ReplaySetup().seed],
+        ("replay", "--objective"): [ReplaySetup().objective],
     }
     # fit writes no file unless --out (the model is registered in the store); predict, report and the
     # dataset and export formats have no default value, their help says what is used instead

@@ -341,3 +341,21 @@ def test_the_input_cache_is_safe_with_concurrent_writers(store):
         t.join()
     with sqlite3.connect(store.root / "inputs.sqlite") as con:
         assert con.execute("SELECT count(*) FROM inputs").fetchone() == (100,)
+
+
+def test_a_table_in_an_old_version_names_the_command_that_writes_it_again(store, rows):
+    from workbench.store import layout
+    from workbench.store.store import redo_advice
+
+    write_run(store, rows)
+    path = layout.manifest_path(layout.unit_dir(store.root, "run-a", None))
+    manifest = json.loads(path.read_text())
+    manifest["tables"]["wrench"]["table_version"] = 0
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(StoreError, match=r"reads version 1; re-ingest it with --force"):
+        store.table("wrench")
+    # Tables a later stage writes are made again by that stage, not by a re-ingest.
+    assert redo_advice(TABLES["replays"], "run-a") == "replay it again (workbench replay run-a)"
+    assert redo_advice(TABLES["obstacles"], "run-a") == (
+        "recompute its features (workbench features --force --runs run-a)")
+    assert "push-events --force" in redo_advice(TABLES["push_events"], "run-a")

@@ -26,7 +26,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -41,12 +41,14 @@ from workbench.replay import (
     CalibrationResult,
     CalibrationStep,
     CloudView,
+    EnsemblePriors,
     PushLog,
     ReplayCase,
     ReplayOutcome,
     ReplayParams,
     calibrate,
     load_params,
+    load_priors,
     mean_error,
     params_hash,
     replay_case,
@@ -57,6 +59,9 @@ from workbench.sim import truth_height_map
 from workbench.store import Store, sql_string
 from workbench.twin import HeightMap
 
+if TYPE_CHECKING:
+    from workbench.app.calibrate import LikelihoodCalibration
+
 __all__ = ["CalibrationReport", "Ensemble", "ReplayResult", "ReplaySetup", "calibrate_runs", "load_case",
            "replay_key", "replay_runs", "run_replay", "sidecar_path", "skipped_replays"]
 
@@ -66,17 +71,18 @@ def replay_key(params: ReplayParams, truth: bool, ensemble: Ensemble | None = No
     ``-ens<K>-<seed>-<6 hex of the priors>`` (an ensemble never replaces a single twin's results)."""
     key = params_hash(params) + ("-truth" if truth else "")
     if ensemble is not None:
-        key += f"-ens{ensemble.k}-{ensemble.seed}-{config_hash(NOMINAL_PRIORS)[:6]}"
+        key += f"-ens{ensemble.k}-{ensemble.seed}-{config_hash(ensemble.priors)[:6]}"
     return key
 
 
 @dataclass(frozen=True)
 class Ensemble:
-    """An ensemble replay: ``k`` twins per run drawn with ``seed`` from the nominal priors
-    (:data:`~workbench.replay.NOMINAL_PRIORS`)."""
+    """An ensemble replay: ``k`` twins per run drawn with ``seed`` from ``priors`` (the nominal
+    :data:`~workbench.replay.NOMINAL_PRIORS` unless a parameter file has ``[replay.ensemble]``)."""
 
     k: int
     seed: int = 0
+    priors: EnsemblePriors = NOMINAL_PRIORS
 
     def __post_init__(self) -> None:
         if self.k < 2:
@@ -270,7 +276,7 @@ def store_outcome(store: Store, outcome: ReplayOutcome, params: ReplayParams,
                 },
             )
         ens = {} if ensemble is None else {"ensemble": {"k": ensemble.k, "seed": ensemble.seed,
-                                                        "priors": config_to_dict(NOMINAL_PRIORS)}}
+                                                        "priors": config_to_dict(ensemble.priors)}}
         writer.set_provenance(
             **ens,
             replay_params=config_to_dict(params),
@@ -290,7 +296,7 @@ def _replay_one(
         with store.snapshot():  # the run's queries share one connection
             case = load_case(store, run_id, truth, perception)
         outcome = (replay_case(case, params) if ensemble is None
-                   else replay_ensemble(case, params, ensemble.k, seed=ensemble.seed))
+                   else replay_ensemble(case, params, ensemble.k, seed=ensemble.seed, priors=ensemble.priors))
     except RUN_FAULTS as err:
         outcome = _failed(run_id, truth, err)
     if write and store.has_run(run_id):
@@ -470,7 +476,10 @@ class ReplaySetup:
     parameters ``names`` (default ``physics.mu_static``) are fitted to the runs instead, the fit is
     checked on the ``held_out`` runs (twins from the cloud with ``held_out_cloud``) and the
     calibrated parameter file is written to ``out``. ``ensemble``: replay each run with that many
-    twins drawn with ``seed`` (not with ``calibrate``)."""
+    twins drawn with ``seed`` (from the parameter file's ``[replay.ensemble]`` priors, else the
+    nominal ones). ``objective`` of a calibration: ``likelihood`` (the posterior by ensemble
+    likelihood, :func:`~workbench.app.calibrate.calibrate_by_likelihood`, ``ensemble`` twins per
+    run and point, 8 by default) or ``nrmse`` (one twin's mean ``nrmse_50ms``, minimised)."""
 
     runs: tuple[str, ...] = ()
     params_file: Path | None = None
@@ -483,6 +492,14 @@ class ReplaySetup:
     out: Path = Path("replay-calibrated.toml")
     ensemble: int | None = None
     seed: int = 0
+    objective: str = "likelihood"
+
+
+CALIBRATION_OBJECTIVES = ("likelihood", "nrmse")
+"""What ``--calibrate`` fits by (:class:`ReplaySetup`'s ``objective``)."""
+
+DEFAULT_CALIBRATION_TWINS = 8
+"""Twins per run and parameter point of a likelihood calibration without ``--ensemble``."""
 
 
 @dataclass(frozen=True)
@@ -491,28 +508,46 @@ class ReplayResult:
 
     outcomes: tuple[ReplayOutcome, ...] = ()
     calibration: CalibrationReport | None = None
+    likelihood: LikelihoodCalibration | None = None
 
     @property
     def skipped(self) -> tuple[SkippedRun, ...]:
         """The runs left out (a calibration's) or not replayed (every status but ``ok``)."""
+        if self.likelihood is not None:
+            return self.likelihood.skipped
         return self.calibration.skipped if self.calibration is not None else skipped_replays(self.outcomes)
 
     @property
     def n_done(self) -> int | None:
         """Runs replayed (None for a calibration: it is done when it returns)."""
-        return None if self.calibration is not None else len(self.outcomes) - len(self.skipped)
+        if self.calibration is not None or self.likelihood is not None:
+            return None
+        return len(self.outcomes) - len(self.skipped)
 
 
 def run_replay(store_root: Path, setup: ReplaySetup) -> ReplayResult:
     """``workbench replay``: replay ``setup.runs`` (:func:`replay_runs`) or, with
     ``setup.calibrate``, calibrate on them (:func:`calibrate_runs`)."""
     params = load_params(setup.params_file)
-    if setup.ensemble is not None and setup.calibrate:
-        raise ReplayError("--ensemble replays the runs; --calibrate fits single twins: use one of them")
+    priors = load_priors(setup.params_file)
+    if setup.objective not in CALIBRATION_OBJECTIVES:
+        raise ReplayError(f"unknown calibration objective {setup.objective!r}; choose from "
+                          f"{', '.join(CALIBRATION_OBJECTIVES)}")
     if not setup.calibrate:
-        ens = None if setup.ensemble is None else Ensemble(setup.ensemble, setup.seed)
+        ens = None if setup.ensemble is None else Ensemble(setup.ensemble, setup.seed, priors)
         return ReplayResult(tuple(replay_runs(store_root, setup.runs, params, truth=setup.truth,
                                               jobs=setup.jobs, ensemble=ens)))
+    if setup.objective == "likelihood":
+        from workbench.app.calibrate import calibrate_by_likelihood
+
+        lik = calibrate_by_likelihood(store_root, setup.runs, params, setup.names or ("physics.mu_static",),
+                                      setup.out, held_out=setup.held_out, truth=setup.truth, jobs=setup.jobs,
+                                      held_out_truth=False if setup.held_out_cloud else None,
+                                      k=setup.ensemble or DEFAULT_CALIBRATION_TWINS, seed=setup.seed,
+                                      priors=priors)
+        return ReplayResult(likelihood=lik)
+    if setup.ensemble is not None:
+        raise ReplayError("--objective nrmse fits single twins; --ensemble goes with --objective likelihood")
     report = calibrate_runs(store_root, setup.runs, params, setup.names or ("physics.mu_static",), setup.out,
                             held_out=setup.held_out, truth=setup.truth, jobs=setup.jobs,
                             held_out_truth=False if setup.held_out_cloud else None)

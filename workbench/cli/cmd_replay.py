@@ -17,19 +17,26 @@ from workbench.cli.common import DEFAULT_STORE, StoreOpt, format_table
 from workbench.cli.skipped import echo_skipped, skipped_status
 
 if TYPE_CHECKING:
+    from workbench.app.calibrate import HeldOutScore, LikelihoodCalibration
     from workbench.app.replay import CalibrationReport, ReplayResult
 
 __all__ = ["register"]
 
 _NAMING = "a run id, a unique id prefix, the bag name (with or without the suffix) or the bag's path"
-RunsArg = Annotated[list[str], typer.Argument(help=f"Runs to replay (with --calibrate: to fit on), each "
-                                                   f"{_NAMING}.")]
+RunsArg = Annotated[list[str] | None, typer.Argument(help=(
+    f"Runs to replay (with --calibrate: to fit on; none: every run, the --held-out ones excepted), each "
+    f"{_NAMING}."))]
 ParamsOpt = Annotated[Path | None, typer.Option("--params", help="Replay parameter file ([replay] TOML).")]
 TruthOpt = Annotated[bool, typer.Option("--truth", help=(
     "Build the twin from the simulated run's truth sidecar."))]
 JobsOpt = Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object per run.")]
-CalibrateOpt = Annotated[bool, typer.Option("--calibrate", help="Fit --param parameters to the runs.")]
+CalibrateOpt = Annotated[bool, typer.Option("--calibrate", help=(
+    "Fit --param parameters to the runs: their posterior by the ensemble likelihood of each logged "
+    "peak, plateau and outcome (--ensemble twins per run, 8 by default), written to --out."))]
+ObjectiveOpt = Annotated[str, typer.Option("--objective", help=(
+    "What --calibrate fits by: likelihood (the posterior, by ensemble likelihood) or nrmse (one twin's "
+    "mean nrmse_50ms, minimised; the old method)."))]
 ParamOpt = Annotated[list[str] | None, typer.Option("--param", help=(
     "Parameter to calibrate (repeatable): physics.mu_static (default), physics.mu_kinetic, "
     "physics.tool_mu, arm.kp_n_m, mass_scale."))]
@@ -40,8 +47,9 @@ HeldOutCloudOpt = Annotated[bool, typer.Option("--held-out-cloud", help=(
     "perceived)."))]
 OutOpt = Annotated[Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")]
 EnsembleOpt = Annotated[int | None, typer.Option("--ensemble", min=2, help=(
-    "Replay each run with K twins drawn from the priors (friction, mass, the rock's initial pose) and "
-    "report the band's coverage of the log, p_moved and the CRPS of its peak and plateau."))]
+    "Replay each run with K twins drawn from the priors (friction, mass, the rock's initial pose; "
+    "[replay.ensemble] of --params) and report the band's coverage of the log, p_moved and the CRPS of "
+    "its peak and plateau. With --calibrate: the twins per run and parameter point."))]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the --ensemble draws.")]
 
 _TABLE_COLUMNS = ("run_id", "status", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log",
@@ -123,11 +131,57 @@ def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
     ]))
 
 
-def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = None, truth: TruthOpt = False,
-           jobs: JobsOpt = 1, json_out: JsonOpt = False, do_calibrate: CalibrateOpt = False,
+def _score_dict(s: HeldOutScore | None) -> dict[str, Any] | None:
+    if s is None:
+        return None
+    return {"n": s.n, "mean_loglik": _num(s.mean_loglik), "p_moved_right_side": s.right_side,
+            "n_known_outcome": s.n_known, "median_band_coverage_moved": _num(s.median_coverage_moved)}
+
+
+def _score_text(s: HeldOutScore) -> str:
+    return (f"mean log-likelihood {s.mean_loglik:.2f} per run, p_moved right side {s.right_side} of "
+            f"{s.n_known}, median band coverage of moved {s.median_coverage_moved:.3f}")
+
+
+def _echo_likelihood(rep: LikelihoodCalibration, json_out: bool) -> None:
+    post = rep.posterior
+    if json_out:
+        typer.echo(json.dumps({
+            "params_file": str(rep.params_path), "method": post.method, "names": list(post.names),
+            "k": post.k, "seed": post.seed,
+            "posterior": {n: {"mean": post.mean[n], "sd": post.sd[n], "sd_log": _num(post.sd_log[n]),
+                              "interval_95": list(post.interval[n]), "mode": post.mode[n]}
+                          for n in post.names},
+            "fit_runs": list(rep.fit_runs), "held_out_runs": list(rep.held_out_runs),
+            "held_out_twins": rep.held_out_source, "held_out_nominal": _score_dict(rep.held_out_nominal),
+            "held_out_calibrated": _score_dict(rep.held_out_calibrated),
+            "ensemble_mu_sigma": rep.priors.mu_sigma,
+            "path": [{"values": s.values, "loglik": _num(s.loglik)} for s in post.path],
+            "skipped": [s.as_dict() for s in rep.skipped],
+        }, indent=2))
+        return
+    lines = []
+    for n in post.names:
+        lo, hi = post.interval[n]
+        lines.append(f"{n}: posterior mean {post.mean[n]:.4g} (sd {post.sd[n]:.3g}), 95 % interval "
+                     f"[{lo:.4g}, {hi:.4g}], mode {post.mode[n]:.4g}")
+    lines.append(f"ensemble likelihood over {len(rep.fit_runs)} runs, {post.k} twins each, "
+                 f"{len(post.path)} parameter points")
+    if rep.held_out_nominal is not None and rep.held_out_calibrated is not None:
+        lines.append(f"held-out ({len(rep.held_out_runs)} runs, {rep.held_out_source} twins), nominal: "
+                     + _score_text(rep.held_out_nominal))
+        lines.append("held-out, calibrated: " + _score_text(rep.held_out_calibrated))
+    lines.append(f"wrote {rep.params_path} (ensembles drawn from it spread friction by "
+                 f"{rep.priors.mu_sigma:.3g})")
+    typer.echo("\n".join(lines))
+
+
+def replay(runs: RunsArg = None, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = None,
+           truth: TruthOpt = False, jobs: JobsOpt = 1, json_out: JsonOpt = False,
+           do_calibrate: CalibrateOpt = False,
            param: ParamOpt = None, held_out: HeldOutOpt = None, held_out_cloud: HeldOutCloudOpt = False,
            out: OutOpt = Path("replay-calibrated.toml"), ensemble: EnsembleOpt = None,
-           seed: SeedOpt = 0) -> int:
+           seed: SeedOpt = 0, objective: ObjectiveOpt = "likelihood") -> int:
     """Replay each run's logged push against a twin built from its point cloud (or its ground truth).
 
     A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
@@ -135,12 +189,16 @@ def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = N
     from workbench.app.replay import ReplaySetup, run_replay
     from workbench.cli.progress import feedback
 
-    setup = ReplaySetup(runs=tuple(runs), params_file=params, truth=truth, jobs=jobs, calibrate=do_calibrate,
+    setup = ReplaySetup(runs=tuple(runs or ()), params_file=params, truth=truth, jobs=jobs,
+                        calibrate=do_calibrate,
                         names=tuple(param or ()), held_out=tuple(held_out or ()),
-                        held_out_cloud=held_out_cloud, out=out, ensemble=ensemble, seed=seed)
+                        held_out_cloud=held_out_cloud, out=out, ensemble=ensemble, seed=seed,
+                        objective=objective)
     with feedback(item_lines=True, err=json_out):  # a line per run (on stderr under --json)
         res = run_replay(store, setup)
-    if res.calibration is not None:
+    if res.likelihood is not None:
+        _echo_likelihood(res.likelihood, json_out)
+    elif res.calibration is not None:
         _echo_calibration(res.calibration, json_out)
     else:
         _echo_outcomes(res, json_out)

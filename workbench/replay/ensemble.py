@@ -33,6 +33,7 @@ import numpy.typing as npt
 from workbench.core import ReplayError, SimError
 from workbench.decode import matrix_to_quaternion, quaternion_to_matrix
 from workbench.replay.band import ensemble_summary
+from workbench.replay.command import PushCommand
 from workbench.replay.compare import ForceComparison
 from workbench.replay.params import NOMINAL_PRIORS, EnsemblePriors, ReplayParams
 from workbench.replay.scene import TwinSpec
@@ -48,7 +49,7 @@ from workbench.replay.session import (
 )
 from workbench.twin import PushTwin
 
-__all__ = ["Member", "draw_members", "member_rng", "replay_ensemble"]
+__all__ = ["Member", "MemberRun", "draw_members", "member_rng", "replay_ensemble", "run_members"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -119,6 +120,51 @@ def draw_members(
     return members
 
 
+@dataclass
+class MemberRun:
+    """The members of one ensemble that replayed: their comparisons with the log, whether each
+    rock moved and how far (m), their draw indices, the members left out (status, message) and the
+    command they were driven with (rebuilt once from the logged poses, else the last member's)."""
+
+    comparisons: list[ForceComparison]
+    moved: list[bool]
+    displacement_m: list[float]
+    indices: list[int]
+    problems: list[tuple[str, str]]
+    command: PushCommand | None
+
+
+def run_members(case: ReplayCase, spec: TwinSpec, params: ReplayParams,
+                members: Sequence[Member]) -> MemberRun:
+    """Replay ``members`` of ``case``'s twin ``spec`` in one compiled model (see the module's
+    docstring); raises :class:`~workbench.core.SimError` when the model itself fails."""
+    run = MemberRun([], [], [], [], [], None)
+    with PushTwin(spec.ground, spec.rock, params.physics, params.arm) as twin:
+        for m in members:
+            twin.reset()
+            twin.set_friction(m.mu_static, m.mu_kinetic)
+            twin.set_rock_mass(m.mass_kg)
+            twin.place_rock(m.position_m, m.quat_xyzw)
+            if spec.source == "cloud" and not twin.settle().settled:
+                run.problems.append(("unsettled", unsettled_message(case, params)))
+                continue
+            # Rebuilt from the logged poses it is the same for every member; the predetermined
+            # push is placed by each member's settled rock.
+            if run.command is None or run.command.source != "poses":
+                run.command = push_command(case.log, spec, twin, params)
+            try:
+                trace, d = drive_push(twin, run.command)
+                comp = compare_push(case.log, run.command, trace, params)
+            except (ReplayError, SimError) as err:
+                run.problems.append(("failed", f"run {case.run_id}: member {m.index}: {err}"))
+                continue
+            run.comparisons.append(comp)
+            run.displacement_m.append(d)
+            run.moved.append(d > params.arm.moved_threshold_m)
+            run.indices.append(m.index)
+    return run
+
+
 def replay_ensemble(
     case: ReplayCase,
     params: ReplayParams,
@@ -141,38 +187,12 @@ def replay_ensemble(
         return prep
     spec, info = prep
     members = draw_members(spec, params, priors, k, member_rng(seed, case.run_id))
-    comps: list[ForceComparison] = []
-    moved: list[bool] = []
-    disp: list[float] = []
-    used: list[int] = []
-    problems: list[tuple[str, str]] = []
-    command = None
     try:
-        with PushTwin(spec.ground, spec.rock, params.physics, params.arm) as twin:
-            for m in members:
-                twin.reset()
-                twin.set_friction(m.mu_static, m.mu_kinetic)
-                twin.set_rock_mass(m.mass_kg)
-                twin.place_rock(m.position_m, m.quat_xyzw)
-                if spec.source == "cloud" and not twin.settle().settled:
-                    problems.append(("unsettled", unsettled_message(case, params)))
-                    continue
-                # Rebuilt from the logged poses it is the same for every member; the predetermined
-                # push is placed by each member's settled rock.
-                if command is None or command.source != "poses":
-                    command = push_command(case.log, spec, twin, params)
-                try:
-                    trace, d = drive_push(twin, command)
-                    comp = compare_push(case.log, command, trace, params)
-                except (ReplayError, SimError) as err:
-                    problems.append(("failed", f"run {case.run_id}: member {m.index}: {err}"))
-                    continue
-                comps.append(comp)
-                disp.append(d)
-                moved.append(d > params.arm.moved_threshold_m)
-                used.append(m.index)
+        run = run_members(case, spec, params, members)
     except SimError as err:
         return out("failed", f"run {case.run_id}: {err}", **info)
+    comps, moved, disp, used, problems, command = (run.comparisons, run.moved, run.displacement_m,
+                                                    run.indices, run.problems, run.command)
     if not comps:
         status, message = problems[0]
         return out(status, message, **info)

@@ -48,6 +48,7 @@ __all__ = [
     "SizeClass",
     "calibration_names",
     "load_params",
+    "load_priors",
     "params_hash",
     "write_params",
 ]
@@ -347,12 +348,28 @@ def load_params(path: Path | None) -> ReplayParams:
         return ReplayParams()
     where = str(path)
     table = _upgrade_legacy(_replay_table(path), where)
+    table.pop("ensemble", None)  # the ensemble's priors: load_priors
     nominal = ReplayParams()
     for group in ("physics", "arm"):
         sub = table.get(group)
         if isinstance(sub, Mapping):
             table[group] = {**config_to_dict(getattr(nominal, group)), **sub}
     return config_from_mapping(ReplayParams, table, where=where, prefix="replay.")
+
+
+def load_priors(path: Path | None) -> EnsemblePriors:
+    """The ``[replay.ensemble]`` table of a TOML file (:class:`EnsemblePriors`; the nominal priors
+    when ``path`` is None or the file has no such table). A calibration writes it with the friction
+    spread that carries the posterior's uncertainty."""
+    if path is None:
+        return NOMINAL_PRIORS
+    table = _replay_table(path).get("ensemble")
+    if table is None:
+        return NOMINAL_PRIORS
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"{path}: 'replay.ensemble' must be a table")
+    return config_from_mapping(EnsemblePriors, {**config_to_dict(NOMINAL_PRIORS), **table}, where=str(path),
+                               prefix="replay.ensemble.")
 
 
 def params_hash(params: ReplayParams) -> str:
@@ -374,8 +391,10 @@ def _toml_value(value: object) -> str:
     raise TypeError(f"no TOML form for {value!r}")
 
 
-def write_params(params: ReplayParams, path: Path, comment: str = "") -> Path:
-    """Write ``params`` as a ``[replay]`` TOML file that :func:`load_params` reads back equal."""
+def write_params(params: ReplayParams, path: Path, comment: str = "",
+                 priors: EnsemblePriors | None = None) -> Path:
+    """Write ``params`` as a ``[replay]`` TOML file that :func:`load_params` reads back equal (and
+    ``priors``, when given, as ``[replay.ensemble]``, which :func:`load_priors` reads back)."""
     lines = [f"# {line}" for line in comment.splitlines()] + ["[replay]"]
     tables: list[str] = []
     for f in dataclasses.fields(params):
@@ -398,6 +417,10 @@ def write_params(params: ReplayParams, path: Path, comment: str = "") -> Path:
                 ]
         else:
             lines.append(f"{f.name} = {_toml_value(value)}")
+    if priors is not None:
+        tables += ["", "[replay.ensemble]"] + [
+            f"{g.name} = {_toml_value(float(getattr(priors, g.name)))}" for g in dataclasses.fields(priors)
+        ]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, "\n".join(lines + tables) + "\n")

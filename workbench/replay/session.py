@@ -221,7 +221,7 @@ def drive_push(twin: PushTwin, command: PushCommand) -> tuple[PushTrace, float]:
     """Place the arm and push; (the trace at every step, how far the rock's centre moved (m))."""
     twin.place_arm(command.frame)
     start_pos, _ = twin.rock_pose()
-    trace = twin.push(command.targets_m, record_every=1)
+    trace = twin.push(command.targets_m, record_every=1, force_only=True)
     end_pos, _ = twin.rock_pose()
     return trace, float(np.linalg.norm(end_pos - start_pos))
 

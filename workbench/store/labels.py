@@ -323,13 +323,15 @@ class LabelLog:
             raise StoreError(f"the label database {self.path} belongs to a store opened read-only")
         try:
             with closing(self._connect()) as con:
-                for statement in _DDL:
-                    con.execute(statement)
-                con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
-                            (str(LABELS_SCHEMA_VERSION),))
-                self._check_version(con)
+                # The tables and the schema version appear in one transaction: a reader never sees
+                # the events table of a database whose version is not written yet.
                 con.execute("BEGIN IMMEDIATE")
                 try:
+                    for statement in _DDL:
+                        con.execute(statement)
+                    con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
+                                (str(LABELS_SCHEMA_VERSION),))
+                    self._check_version(con)
                     yield con
                 except BaseException:
                     con.execute("ROLLBACK")

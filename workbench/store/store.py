@@ -54,6 +54,24 @@ def _version_message(root: Path, found: int) -> str:
             f"({STORE_SCHEMA_VERSION}); upgrade the workbench (pip install -U workbench) to read it")
 
 
+_REDO: dict[str, str] = {
+    "replays": "replay it again (workbench replay {run})",
+    "replay_traces": "replay it again (workbench replay {run})",
+    "push_events": "find its pushes again (workbench push-events --force --runs {run})",
+    "predictions": "predict again (workbench predict --runs {run})",
+}
+
+
+def redo_advice(schema: TableSchema, run_id: str) -> str:
+    """What makes ``schema``'s rows of ``run_id`` again: the command that writes that table (a
+    replay, the push events, the features), or a re-ingest for the tables ingest writes."""
+    if schema.name in _REDO:
+        return _REDO[schema.name].format(run=run_id)
+    if schema.scope == "features":
+        return f"recompute its features (workbench features --force --runs {run_id})"
+    return "re-ingest it with --force"
+
+
 class Store:
     """A feature store on disk (layout in :mod:`workbench.store.layout`).
 
@@ -289,7 +307,7 @@ class Store:
                 if entry.get("table_version") != schema.version:
                     raise StoreError(
                         f"run {run_id!r} stores table {schema.name!r} in version {entry.get('table_version')}"
-                        f", but this workbench reads version {schema.version}; re-ingest it with --force")
+                        f", but this workbench reads version {schema.version}; {redo_advice(schema, run_id)}")
                 data = pq.read_table(layout.table_file(unit, schema.name))
             except FileNotFoundError:
                 if not unit.is_dir():
@@ -305,7 +323,7 @@ class Store:
                 return data.select(schema.column_names).cast(schema.schema)
             except (KeyError, pa.ArrowException) as err:
                 raise StoreError(f"table {schema.name!r} of run {run_id!r} does not match its schema "
-                                 f"({err}); re-ingest it with --force") from err
+                                 f"({err}); {redo_advice(schema, run_id)}") from err
         raise StoreError(f"run {run_id!r} kept changing while table {schema.name!r} was read; try again")
 
     def table(self, name: str, run_ids: Sequence[str] | None = None, *,

@@ -246,10 +246,12 @@ class PushTwin:
         self.data.ctrl[:] = 0.0
         self._mj.mj_forward(self.model, self.data)
 
-    def push(self, targets_m: npt.ArrayLike, record_every: int = 2) -> PushTrace:
+    def push(self, targets_m: npt.ArrayLike, record_every: int = 2, *, force_only: bool = False) -> PushTrace:
         """Drive the tool through ``targets_m`` (n_steps, 3): per-step position targets of the push,
         lateral and normal joints in the push frame (metres from the frame's origin). Records every
-        ``record_every`` steps (2 at a 1 ms step: the F/T sensor's 500 Hz)."""
+        ``record_every`` steps (2 at a 1 ms step: the F/T sensor's 500 Hz). ``force_only`` records
+        the time, the sensor's force and the friction state only (the other fields are empty, shape
+        (0, ...)): what a replay compares, at a fraction of the per-step cost."""
         if self.frame is None:
             raise SimError("place the arm (PushTwin.place_arm) before pushing")
         targets = np.asarray(targets_m, dtype=np.float64)
@@ -260,13 +262,14 @@ class PushTwin:
         mj_step = self._mj.mj_step
         n = targets.shape[0]
         k = n // record_every
+        kk = 0 if force_only else k
         out_t = np.empty(k)
         out_f = np.empty((k, 3))
-        out_tq = np.empty((k, 3))
-        out_tool = np.empty((k, 3))
-        out_rock = np.empty((k, 3))
-        out_quat = np.empty((k, 4))
-        out_act = np.empty(k)
+        out_tq = np.empty((kk, 3))
+        out_tool = np.empty((kk, 3))
+        out_rock = np.empty((kk, 3))
+        out_quat = np.empty((kk, 4))
+        out_act = np.empty(kk)
         out_slide = np.empty(k, dtype=bool)
         qv = d.qvel
         i0 = self._rock_qvel
@@ -291,12 +294,15 @@ class PushTwin:
             if (i + 1) % record_every == 0 and j < k:
                 out_t[j] = (i + 1) * dt
                 out_f[j] = d.sensordata[sf: sf + 3]
+                out_slide[j] = sliding
+                if force_only:
+                    j += 1
+                    continue
                 out_tq[j] = d.sensordata[st: st + 3]
                 out_tool[j] = d.xpos[self._tool_body]
                 out_rock[j] = d.qpos[self._rock_qpos: self._rock_qpos + 3]
                 out_quat[j] = d.qpos[self._rock_qpos + 3: self._rock_qpos + 7]
                 out_act[j] = d.actuator_force[0]
-                out_slide[j] = sliding
                 j += 1
         self._sliding = sliding
         if not np.all(np.isfinite(out_f)):
