@@ -284,3 +284,50 @@ def test_every_message_of_real_bags_with_custom_types_deserialises(
     assert sum(1 for m in messages if types.deserialize(m) is not None) == sum(
         c.n_announced or 0 for c in conns
     )
+
+
+@pytest.mark.parametrize(("encoding", "base"), [("cdr", Stores.ROS2_HUMBLE), ("ros1", Stores.ROS1_NOETIC)])
+@pytest.mark.parametrize("msgtype", ["geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped"])
+def test_written_out_layouts_of_the_fast_path_types_are_the_default_stores(
+    encoding: str, base: Stores, msgtype: str
+) -> None:
+    from workbench.decode.message_types import _stamped_layouts, layout_of
+
+    assert _stamped_layouts()[(encoding, msgtype)] == layout_of(get_typestore(base), msgtype)
+
+
+def _wrench_connection(cid: int, ros1: bool = False) -> Connection:
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    msgtype = "geometry_msgs/msg/WrenchStamped"
+    text = store.generate_msgdef(msgtype, ros_version=1 if ros1 else 2)[0]
+    return Connection(cid, f"/wrench{cid}", msgtype, "ros1" if ros1 else "cdr", text,
+                      "ros1msg" if ros1 else "ros2msg")
+
+
+@pytest.mark.parametrize("ros1", [False, True])
+def test_complete_embedded_definitions_decode_and_keep_the_fast_path(ros1: bool) -> None:
+    writer = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    conn = _wrench_connection(1, ros1)
+    t = writer.types
+    hdr: dict[str, Any] = {"stamp": t["builtin_interfaces/msg/Time"](sec=3, nanosec=4), "frame_id": "ft"}
+    if ros1:
+        hdr["seq"] = 0
+    vec = t["geometry_msgs/msg/Vector3"]
+    msg = t[conn.msgtype](header=t["std_msgs/msg/Header"](**hdr),
+                          wrench=t["geometry_msgs/msg/Wrench"](force=vec(x=1.0, y=2.0, z=3.0),
+                                                               torque=vec(x=4.0, y=5.0, z=6.0)))
+    raw = writer.serialize_ros1(msg, conn.msgtype) if ros1 else writer.serialize_cdr(msg, conn.msgtype)
+    types = MessageTypes([conn])
+    got: Any = types.deserialize(RawMessage(conn, 0, bytes(raw)))
+    assert (got.header.stamp.sec, got.wrench.force.z, got.wrench.torque.x) == (3, 3.0, 4.0)
+    assert types.has_layout(conn, conn.msgtype)
+
+
+def test_a_late_connection_without_a_definition_still_gets_the_default_types(humble: Typestore) -> None:
+    wrench = _wrench_connection(1)
+    types = MessageTypes([wrench])  # complete definitions: no default store needed yet
+    late = Connection(2, "/chatter", "std_msgs/msg/String", "cdr")
+    got: Any = types.deserialize(RawMessage(late, 0, _string_message(humble, "late")))
+    assert got.data == "late"
+    assert types.is_decodable(wrench)
+    assert types.has_layout(wrench, wrench.msgtype)

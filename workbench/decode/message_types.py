@@ -5,13 +5,18 @@ definition makes only that connection undecodable (``MessageTypes.undecodable`` 
 of the bag still decodes. Types a bag carries no definition for come from a default store
 (ROS 2 Humble for ``cdr`` payloads, ROS 1 Noetic for ``ros1``). Embedded definitions win over the
 defaults: the bag knows what its writer used.
+
+A bag whose definitions are complete (every type they name is defined in them, as MCAP and recent
+rosbag2 bags carry them) gets a store built from its own definitions only: the default stores define
+some 300 message classes on import (a quarter of a second), and such a bag needs none of them. The
+default store is loaded the first time a connection needs a type its bag does not define.
 """
 
 from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -65,6 +70,7 @@ class MessageTypes:
         self._entries: dict[int, _Entry] = {}
         self._connections: dict[int, Connection] = {}
         self._shared: dict[str, Typestore] = {}
+        self._light: set[str] = set()  # encodings whose shared store holds the bag's definitions only
         self._layouts: dict[tuple[int, str], bool] = {}
         self._build(list(connections))
 
@@ -76,10 +82,12 @@ class MessageTypes:
         Definitions that disagree with an earlier connection's get a store of their own.
         """
         parsed: dict[int, dict[str, Any]] = {}
+        new: list[Connection] = []
         for conn in connections:
             if conn.id in self._connections:
                 continue
             self._connections[conn.id] = conn
+            new.append(conn)
             if (reason := _check_encoding(conn)) is not None:
                 self.undecodable[conn.id] = reason
                 continue
@@ -104,10 +112,22 @@ class MessageTypes:
                 else:
                     merged.update(own)
                     members.append(conn.id)
+            needed = [c.msgtype for c in new if c.encoding == encoding and c.id not in private
+                      and c.id not in self.undecodable]
             if encoding not in self._shared and any(c.encoding == encoding for c in connections):
-                self._shared[encoding] = _fresh_store(encoding, merged)
+                light = _complete(merged, needed)
+                self._shared[encoding] = _fresh_store(encoding, merged, light=light)
+                if light:
+                    self._light.add(encoding)
             if encoding not in self._shared:
                 continue
+            if needed and encoding in self._light:
+                own = _own_fielddefs(self._shared[encoding])
+                if not _complete({**own, **merged}, needed):
+                    # A late connection needs a type the bag does not define: the default store after all.
+                    self._light.discard(encoding)
+                    upgraded = self._shared[encoding] = _fresh_store(encoding, own, light=False)
+                    upgraded.register({k: v for k, v in own.items() if k not in upgraded.fielddefs})
             shared = self._shared[encoding]
             batch = {k: v for k, v in merged.items() if k not in shared.fielddefs}
             registered = not _conflicts(shared.fielddefs, merged)
@@ -119,7 +139,9 @@ class MessageTypes:
             for cid in members:
                 self._register(self._connections[cid], shared, {} if registered else parsed[cid])
             for cid in private:
-                self._register(self._connections[cid], _fresh_store(encoding, parsed[cid]), parsed[cid])
+                own = parsed[cid]
+                store = _fresh_store(encoding, own, light=_complete(own, [self._connections[cid].msgtype]))
+                self._register(self._connections[cid], store, own)
 
         for conn in connections:
             if conn.id not in self._entries and conn.id not in self.undecodable:
@@ -135,7 +157,7 @@ class MessageTypes:
                     self.undecodable[conn.id] = f"cannot register definition: {_first_line(err)}"
                     return
                 # A late connection that disagrees with the shared store: give it its own.
-                store = _fresh_store(conn.encoding, typs)
+                store = _fresh_store(conn.encoding, typs, light=_complete(typs, [msgtype]))
                 try:
                     store.register(typs)
                 except TypesysError as err2:
@@ -277,9 +299,11 @@ def _conflicts(have: Mapping[str, Any], typs: Mapping[str, Any]) -> bool:
     return any(name in have and not _same_fields(have[name], fields) for name, fields in typs.items())
 
 
-def _fresh_store(encoding: str, typs: Mapping[str, Any]) -> Typestore:
-    """A default store with every type the definitions ``typs`` redefine removed (they win)."""
-    store = get_typestore(DEFAULT_STORES[encoding])
+def _fresh_store(encoding: str, typs: Mapping[str, Any], *, light: bool) -> Typestore:
+    """A store for the definitions ``typs``: the builtin types only (``light``, for definitions that
+    are complete, see :func:`_complete`) or the default store of ``encoding``, with every type
+    ``typs`` redefine removed (they win)."""
+    store = get_typestore(Stores.EMPTY if light else DEFAULT_STORES[encoding])
     for name, fields in typs.items():
         have = store.fielddefs.get(name)
         if have is not None and not _same_fields(have, fields):
@@ -288,15 +312,36 @@ def _fresh_store(encoding: str, typs: Mapping[str, Any]) -> Typestore:
     return store
 
 
-def _missing_type(store: Typestore, msgtype: str) -> str | None:
-    """The first type ``msgtype`` refers to (itself included) that ``store`` lacks, or ``None``."""
+@functools.cache
+def _builtin_fielddefs() -> Mapping[str, Any]:
+    """Field definitions of the types every store has (``builtin_interfaces`` Time and Duration)."""
+    return dict(get_typestore(Stores.EMPTY).fielddefs)
+
+
+def _own_fielddefs(store: Typestore) -> dict[str, Any]:
+    """The definitions registered into a store that started with the builtin types only."""
+    builtin = _builtin_fielddefs()
+    return {k: v for k, v in store.fielddefs.items() if builtin.get(k) != v}
+
+
+def _complete(typs: Mapping[str, Any], msgtypes: Sequence[str]) -> bool:
+    """Whether ``msgtypes`` (at least one) and every type they refer to are defined by ``typs`` or
+    builtin, so that no default store is needed for them."""
+    defs = {**_builtin_fielddefs(), **typs}
+    return bool(msgtypes) and all(_missing_type(defs, t) is None for t in msgtypes)
+
+
+def _missing_type(store: Typestore | Mapping[str, Any], msgtype: str) -> str | None:
+    """The first type ``msgtype`` refers to (itself included) that ``store`` (or a mapping of field
+    definitions) lacks, or ``None``."""
+    fielddefs: Mapping[str, Any] = store if isinstance(store, Mapping) else store.fielddefs
     todo, seen = [msgtype], set()
     while todo:
         name = todo.pop()
         if name in seen:
             continue
         seen.add(name)
-        entry = store.fielddefs.get(name)
+        entry = fielddefs.get(name)
         if entry is None:
             return name
         for _, desc in entry[1]:
@@ -330,8 +375,31 @@ def _node_layout(store: Typestore, desc: Any, depth: int) -> Any:
     return ("array" if kind == Nodetype.ARRAY else "sequence", count, _node_layout(store, sub, depth))
 
 
+def _stamped_layouts() -> dict[tuple[str, str], Layout]:
+    """The default stores' layouts of the stamped types that decoders parse bytes of directly
+    (WrenchStamped, PoseStamped), written out so that checking a bag against them needs no default
+    store (a test compares them with the stores')."""
+    def floats(*names: str) -> Any:
+        return ("msg", tuple((n, ("base", "float64", 0)) for n in names))
+
+    stamp = ("stamp", ("msg", (("sec", ("base", "int32", 0)), ("nanosec", ("base", "uint32", 0)))))
+    frame = ("frame_id", ("base", "string", 0))
+    headers = {"cdr": (stamp, frame), "ros1": (("seq", ("base", "uint32", 0)), stamp, frame)}
+    bodies = {
+        "geometry_msgs/msg/WrenchStamped": ("wrench", ("msg", (("force", floats("x", "y", "z")),
+                                                               ("torque", floats("x", "y", "z"))))),
+        "geometry_msgs/msg/PoseStamped": ("pose", ("msg", (("position", floats("x", "y", "z")),
+                                                           ("orientation", floats("x", "y", "z", "w"))))),
+    }
+    return {(enc, msgtype): (("header", ("msg", header)), body)
+            for enc, header in headers.items() for msgtype, body in bodies.items()}
+
+
 @functools.lru_cache(maxsize=64)
 def _reference_layout(encoding: str, msgtype: str) -> Layout | None:
     """The default store's layout of ``msgtype`` (``None`` when the store lacks it)."""
+    known = _stamped_layouts().get((encoding, msgtype))
+    if known is not None:
+        return known
     store = get_typestore(DEFAULT_STORES[encoding])
     return layout_of(store, msgtype) if msgtype in store.fielddefs else None
