@@ -19,7 +19,6 @@ from typing import Any, Literal
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from workbench.app.faults import SkippedRun, fault_reason, skipped_from
 from workbench.app.provenance import package_versions
@@ -125,6 +124,8 @@ def _existing(store: Store, run_id: str, key: str) -> PushRunResult:
     events = store.table("push_events", [run_id], scope_key=key)
     prov = store.manifest(run_id, key).get("provenance", {})
     warnings = prov.get("warnings", []) if isinstance(prov, dict) else []
+    import pyarrow.compute as pc  # 0.1-0.2 s on import, and ingest --no-features never gets here
+
     f_max = pc.max(events.column("f_max_n")).as_py() if events.num_rows else None
     return PushRunResult(run_id, "exists", events.num_rows, f_max, tuple(map(str, warnings)), key)
 

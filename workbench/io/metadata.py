@@ -12,8 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from workbench.core.errors import BagError
 from workbench.io.names import normalize_msgtype
 
@@ -22,7 +20,6 @@ __all__ = ["KNOWN_VERSIONS", "Rosbag2Metadata", "TopicMetadata", "read_metadata"
 KNOWN_VERSIONS = range(1, 10)
 _NO_TIME = 2**63 - 1
 
-_Loader: type[yaml.SafeLoader | yaml.CSafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +61,8 @@ def _qos_text(value: object) -> str:
         return ""
     if isinstance(value, str):
         return value
+    import yaml
+
     return yaml.safe_dump(value, default_flow_style=False)
 
 
@@ -99,9 +98,12 @@ def read_metadata(path: Path) -> Rosbag2Metadata:
     Raises:
         BagError: the file cannot be read, is not YAML, or lacks a key every version has.
     """
+    import yaml  # only rosbag2 directories have metadata.yaml: other bags skip its import
+
+    loader: type[yaml.SafeLoader | yaml.CSafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     try:
         text = path.read_text(encoding="utf-8")
-        document = yaml.load(text, Loader=_Loader)  # noqa: S506 - a safe loader
+        document = yaml.load(text, Loader=loader)  # noqa: S506 - a safe loader
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         reason = str(err).replace("\n", " ")
         msg = f"{path}: metadata.yaml cannot be read: {reason}"

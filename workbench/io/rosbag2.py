@@ -26,7 +26,6 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 import zstandard
 
 from workbench.core.errors import BagError
@@ -59,6 +58,8 @@ def _storage_kind(path: Path, shown: Path) -> str:
 
 
 def _qos(text: str) -> object:
+    import yaml
+
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError:

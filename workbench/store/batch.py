@@ -14,7 +14,6 @@ from typing import Any, TypeAlias
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from workbench.core.errors import StoreError
 from workbench.store.schemas import Column, TableSchema
@@ -65,6 +64,8 @@ def _convert(table: TableSchema, col: Column, value: object, n: int) -> pa.Chunk
             arr: pa.Array | pa.ChunkedArray = (pa.repeat(scalar, n) if value is not None
                                                else pa.nulls(n, target))
         elif isinstance(value, pa.Array | pa.ChunkedArray):
+            import pyarrow.compute as pc  # 0.1-0.2 s on import: only when Arrow input needs it
+
             arr = value if value.type.equals(target) else pc.cast(value, target, safe=True)
             if col.nullable and pa.types.is_floating(target):
                 arr = pc.if_else(pc.is_nan(arr), pa.scalar(None, type=target), arr)
@@ -96,8 +97,8 @@ def _convert(table: TableSchema, col: Column, value: object, n: int) -> pa.Chunk
 def _check_fill(table: TableSchema, name: str, arr: pa.ChunkedArray, expected: object) -> None:
     if len(arr) == 0:
         return
-    other = pc.any(pc.not_equal(arr, pa.scalar(expected, type=arr.type))).as_py()
-    if other or arr.null_count:
+    same = pa.chunked_array([pa.repeat(pa.scalar(expected, type=arr.type), len(arr))], type=arr.type)
+    if not arr.equals(same):  # a null or another value (no pyarrow.compute: its import costs 0.1 s)
         found = next(v for v in arr.to_pylist() if v != expected)
         msg = (f"table {table.name!r}: column {name!r} holds {found!r}, but this writer writes "
                f"{name} {expected!r}; leave the column out to have it filled")
