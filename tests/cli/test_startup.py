@@ -15,8 +15,10 @@ from factories import make_clouds, make_wrenches, write_bag
 
 NOT_IMPORTED = (
     "numba", "open3d", "sklearn", "scipy", "matplotlib", "mujoco", "duckdb", "pandas",
-    "workbench.features._compiled", "workbench.sim", "workbench.replay", "workbench.report",
-    "workbench.analysis",
+    "workbench.sim", "workbench.replay", "workbench.report", "workbench.analysis",
+    # the feature stages: ingest --no-features only stores a viewing copy (features.pointcloud)
+    "workbench.app.perception", "workbench.app.frames", "workbench.app.push", "workbench.features.frame",
+    "workbench.features.config", "workbench.features._compiled",
     "pyarrow.compute",  # 0.1-0.3 s on import
     "yaml",  # rosbag2 metadata.yaml only
     "rosbags.typesys.stores.ros2_humble",  # the bag's own definitions suffice (300 classes otherwise)

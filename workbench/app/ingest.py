@@ -16,13 +16,11 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from workbench import __version__
 from workbench.app.config import IngestConfig
-from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
 from workbench.app.provenance import input_files, package_versions
-from workbench.app.push import compute_push_events
 from workbench.app.runloop import run_each
 from workbench.app.runsink import (
     UNDECODABLE,
@@ -33,11 +31,27 @@ from workbench.app.runsink import (
     one_line,
     skip_reason,
 )
-from workbench.core import BagError, DecodeError, UsageError, WorkbenchError, config_hash, config_to_dict
+from workbench.core import (
+    BagError,
+    DecodeError,
+    UsageError,
+    WorkbenchError,
+    config_hash,
+    config_to_dict,
+    deferred,
+)
 from workbench.decode import DECODED_TYPES, MessageKind, MessageTypes, message_kind
-from workbench.features import PushConfig
 from workbench.io import Connection, Health, find_bags, open_bag
 from workbench.store import InputKey, Store
+
+if TYPE_CHECKING:
+    from workbench.app.perception import FeatureSink, PerceptionConfig, compute_features
+    from workbench.app.push import compute_push_events
+    from workbench.features import PushConfig
+else:  # the feature stages load when an ingest computes features: --no-features starts without them
+    FeatureSink = deferred("workbench.app.perception", "FeatureSink")
+    compute_features = deferred("workbench.app.perception", "compute_features")
+    compute_push_events = deferred("workbench.app.push", "compute_push_events")
 
 __all__ = ["IngestResult", "ingest", "ingest_one", "select_connections"]
 

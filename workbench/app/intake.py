@@ -12,14 +12,16 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from workbench.app.config import IngestConfig, load_ingest_config
 from workbench.app.ingest import IngestResult, ingest
 from workbench.app.outcome import Outcome, ingest_outcome
-from workbench.app.perception import PerceptionConfig, load_perception_config
-from workbench.app.push import load_push_config
 from workbench.core import UsageError
-from workbench.features import PushConfig
+
+if TYPE_CHECKING:
+    from workbench.app.perception import PerceptionConfig
+    from workbench.features import PushConfig
 
 __all__ = ["IngestBatch", "IngestSetup", "ingest_inputs", "load_ingest_setup"]
 
@@ -43,6 +45,9 @@ def load_ingest_setup(path: Path | None, *, topics: Sequence[str] | None = None,
     cfg = load_ingest_config(path, None if topics is None else {"topics": list(topics)})
     if not features:
         return IngestSetup(cfg)
+    from workbench.app.perception import load_perception_config
+    from workbench.app.push import load_push_config
+
     return IngestSetup(cfg, load_perception_config(path, profile), load_push_config(path))
 
 

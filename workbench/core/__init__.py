@@ -8,7 +8,7 @@ from workbench.core.config import (
     load_config,
     read_config_file,
 )
-from workbench.core.deps import require
+from workbench.core.deps import deferred, require
 from workbench.core.errors import (
     AnalysisError,
     BagError,
@@ -48,6 +48,7 @@ __all__ = [
     "config_from_mapping",
     "config_hash",
     "config_to_dict",
+    "deferred",
     "format_for",
     "load_config",
     "read_config_file",

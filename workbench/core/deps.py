@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from types import ModuleType
+from typing import Any
 
 from workbench.core.errors import WorkbenchError
 
-__all__ = ["require"]
+__all__ = ["deferred", "require"]
 
 
 def require(module: str, purpose: str) -> ModuleType:
@@ -18,3 +20,19 @@ def require(module: str, purpose: str) -> ModuleType:
         msg = (f"{module} is needed for {purpose} but cannot be imported ({err}); "
                "run 'make demo' or 'pip install -e .' to install the workbench's dependencies")
         raise WorkbenchError(msg) from err
+
+
+def deferred(module: str, name: str) -> Callable[..., Any]:
+    """A stand-in for the callable ``module.name`` (a function or a class) that imports ``module`` when
+    first called, for a module that only some runs of a command need (``ingest`` computes features
+    only without ``--no-features``). Callers type it with the real name under ``TYPE_CHECKING``."""
+    target: list[Callable[..., Any]] = []
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        if not target:
+            target.append(getattr(importlib.import_module(module), name))
+        return target[0](*args, **kwargs)
+
+    call.__name__ = call.__qualname__ = name
+    call.__doc__ = f"{module}.{name}, imported when first called."
+    return call
