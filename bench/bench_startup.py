@@ -61,7 +61,7 @@ def _timed(cmd: list[str], before: Callable[[], None] | None = None) -> tuple[fl
     if before is not None:
         before()
     cpu0, t0 = _child_cpu(), time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, cwd=tempfile.gettempdir())
     wall, cpu = time.perf_counter() - t0, _child_cpu() - cpu0
     if proc.returncode != 0:
         sys.stderr.write(proc.stderr[-3000:])
