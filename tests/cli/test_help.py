@@ -154,6 +154,8 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
             real[(path, "--store")] = [DEFAULT_STORE]
         if (path, "--author") in texts:
             described[(path, "--author")] = ["login name"]
+        if (path, "--cluster") in texts:  # app.cluster.cluster_address: the flag, [cluster] address, None
+            described[(path, "--cluster")] = ["the config file's cluster address, else this machine"]
     return {**cli_only, **described, **real}
 
 

@@ -154,6 +154,15 @@ def test_the_same_seed_gives_byte_identical_bags_in_every_format(tmp_path: Path)
     assert other.truth["rock_position_m"] != first.truth["rock_position_m"]
 
 
-def test_an_existing_bag_is_not_overwritten(written: dict[str, Path], experiment: ExperimentResult) -> None:
+def test_an_existing_bag_is_not_overwritten(tmp_path: Path, experiment: ExperimentResult) -> None:
+    bag = write_experiment(experiment, tmp_path, "ros1")
+    before = bag.read_bytes()
+    # The same run again (a retried cluster task whose first attempt finished): the bag is kept.
+    assert write_experiment(experiment, tmp_path, "ros1") == bag
+    assert bag.read_bytes() == before
+    sidecar = truth_path(tmp_path, experiment.name)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [bag.name, sidecar.name]  # no temporary left
+    truth_path(tmp_path, experiment.name).write_text("{}\n")  # the bag of the name is another run's
     with pytest.raises(SimError, match="exists already"):
-        write_experiment(experiment, written["ros1"].parent, "ros1")
+        write_experiment(experiment, tmp_path, "ros1")
+    assert bag.read_bytes() == before

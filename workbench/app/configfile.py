@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Final
 
 from workbench.analysis import DatasetConfig, FitConfig
+from workbench.app.cluster import ClusterConfig
 from workbench.app.config import IngestConfig
 from workbench.app.perception import FramesConfig
 from workbench.core import SECTIONS, ConfigError, config_to_dict, load_config
@@ -37,7 +38,7 @@ CONFIG_SCHEMA_VERSION: Final = 1
 SECTION_CLASSES: Final[dict[str, type]] = {
     "ingest": IngestConfig, "frames": FramesConfig, "features": FeatureConfig, "push": PushConfig,
     "dataset": DatasetConfig, "model": FitConfig, "labels": LabelsConfig, "sim": SimConfig,
-    "replay": ReplayParams,
+    "replay": ReplayParams, "cluster": ClusterConfig,
 }
 """Each table of the config file and the frozen dataclass it fills."""
 
@@ -51,6 +52,7 @@ _HINTS: Final[dict[str, str]] = {
     "labels": "words added to the label vocabulary",
     "sim": "simulated campaigns (workbench simulate, demo)",
     "replay": "twin parameters (workbench replay)",
+    "cluster": "the Dask cluster of --cluster (ingest, features, push-events, simulate, replay)",
 }
 # [dataset] holds the push config too, but the file sets it in [push] (load_model_configs)
 _SKIP: Final[dict[str, frozenset[str]]] = {"dataset": frozenset({"push"})}

@@ -352,15 +352,20 @@ def check_topics(paths: Iterable[Path], topics: Sequence[str]) -> None:
 
 def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, force: bool = False,
            jobs: int = 1, perception: PerceptionConfig | None = None, push: PushConfig | None = None,
-           on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
+           on_result: Callable[[IngestResult], None] | None = None,
+           cluster: str | None = None) -> list[IngestResult]:
     """Ingest every bag found under ``paths`` (files and folders, searched recursively).
 
     Inputs are processed in ``jobs`` worker processes; results come back in input order and are
     also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
     frame with that config (``None``: decoded data only; ``workbench features`` can add them later);
     ``push`` detects the push events of each run's force stream (``workbench push-events`` later).
+    With ``cluster`` (:func:`~workbench.app.runloop.run_each`) each bag is a task of that Dask
+    cluster, its paths absolute (the workers may run elsewhere) and ``jobs`` unused.
     """
     bags = find_bags(list(paths))
+    if cluster is not None:
+        bags, store_root = [b.absolute() for b in bags], Path(store_root).absolute()
     check_topics(bags, config.topics)
     Store.open(store_root, create=True)
     work = functools.partial(ingest_one, store_root=store_root, config=config, force=force,
@@ -368,4 +373,4 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     # One bag at a time here: its frames' features then use the worker processes instead.
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
     return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
-                    describe=lambda r: f"{Path(r.path).name} {r.status}")
+                    describe=lambda r: f"{Path(r.path).name} {r.status}", cluster=cluster, shared=store_root)

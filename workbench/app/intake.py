@@ -69,10 +69,12 @@ class IngestBatch:
 
 
 def ingest_inputs(paths: Sequence[Path], store_root: Path, setup: IngestSetup, *, force: bool = False,
-                  jobs: int = 1, on_result: Callable[[IngestResult], None] | None = None) -> IngestBatch:
-    """Ingest every bag found under ``paths`` with ``setup``; a :class:`UsageError` when there is none."""
+                  jobs: int = 1, on_result: Callable[[IngestResult], None] | None = None,
+                  cluster: str | None = None) -> IngestBatch:
+    """Ingest every bag found under ``paths`` with ``setup`` (on the Dask ``cluster`` when given); a
+    :class:`UsageError` when there is none."""
     results = ingest(paths, store_root, setup.ingest, force=force, jobs=jobs, perception=setup.perception,
-                     push=setup.push, on_result=on_result)
+                     push=setup.push, on_result=on_result, cluster=cluster)
     if not results:
         raise UsageError("no bag files found in " + ", ".join(map(str, paths)))
     return IngestBatch(tuple(results))

@@ -233,7 +233,8 @@ class FeatureRunResult:
 
 def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequence[str] | None = None, *,
                      force: bool = False,
-                     on_result: Callable[[FeatureRunResult], None] | None = None) -> list[FeatureRunResult]:
+                     on_result: Callable[[FeatureRunResult], None] | None = None,
+                     cluster: str | None = None) -> list[FeatureRunResult]:
     """(Re)compute the features of stored runs by re-reading their source bags.
 
     Runs whose features for this config already exist are skipped unless ``force``. A source that
@@ -242,6 +243,7 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     its bag or from a feature kernel) is a ``failed`` result and the other runs go on. ``run_ids``
     are names of runs (ids, id prefixes, bag names or paths; see
     :meth:`~workbench.store.Store.resolve_runs`); a name that matches no run or several raises.
+    With ``cluster`` each run is a task of that Dask cluster (:func:`~workbench.app.runloop.run_each`).
     """
     store = Store.open(store_root)
     known = store.run_ids()
@@ -249,7 +251,8 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_features_for_run, store, known=known, config=config, force=force)
     return run_each(wanted, work, on_result=on_result, on_fault=_failed, progress="features",
-                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}")
+                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}", cluster=cluster,
+                    shared=store.root)
 
 
 def _failed(run_id: str, err: BaseException) -> FeatureRunResult:

@@ -92,14 +92,16 @@ def _warnings(detections: dict[str, PushDetection]) -> tuple[str, ...]:
 
 def compute_push_events(store_root: Path, config: PushConfig | None = None,
                         run_ids: Sequence[str] | None = None, *, force: bool = False,
-                        on_result: Callable[[PushRunResult], None] | None = None) -> list[PushRunResult]:
+                        on_result: Callable[[PushRunResult], None] | None = None,
+                        cluster: str | None = None) -> list[PushRunResult]:
     """Detect and store the push events of ``run_ids`` (default: every run) in the store.
 
     Returns one result per run in order (``on_result`` sees each as it finishes); a run whose
     detection fails is a ``failed`` result and the others go on. ``run_ids`` are names of runs (ids,
     id prefixes, bag names or paths; see :meth:`~workbench.store.Store.resolve_runs`). Raises
     :class:`~workbench.core.errors.StoreError` for a missing store or a name that matches no run or
-    several.
+    several. With ``cluster`` each run is a task of that Dask cluster
+    (:func:`~workbench.app.runloop.run_each`).
     """
     cfg = config or PushConfig()
     key = config_hash(cfg)
@@ -113,7 +115,8 @@ def compute_push_events(store_root: Path, config: PushConfig | None = None,
     names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_one, store, cfg=cfg, key=key, force=force)
     return run_each(ids, work, on_result=on_result, on_fault=failed, progress="push events",
-                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}")
+                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}", cluster=cluster,
+                    shared=store.root)
 
 
 def skipped_pushes(results: Sequence[PushRunResult]) -> tuple[SkippedRun, ...]:

@@ -327,6 +327,7 @@ def replay_runs(
     write: bool = True,
     on_result: Callable[[ReplayOutcome], None] | None = None,
     ensemble: Ensemble | None = None,
+    cluster: str | None = None,
 ) -> list[ReplayOutcome]:
     """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
 
@@ -336,7 +337,8 @@ def replay_runs(
     why (a worker that died is a ``failed`` outcome too). Results come back in run order;
     ``on_result`` sees each as it is ready. With ``ensemble`` each run is replayed by that many twins
     (:func:`~workbench.replay.replay_ensemble`; the runs, not the twins, go to the workers) and its
-    results are stored under their own key (:func:`replay_key`).
+    results are stored under their own key (:func:`replay_key`). With ``cluster`` each run is a task
+    of that Dask cluster (:func:`~workbench.app.runloop.run_each`; ``jobs`` unused).
     """
     store = Store.open(store_root)
     ids = store.resolve_runs(run_ids) if run_ids else store.run_ids()
@@ -345,7 +347,8 @@ def replay_runs(
                              perception=perception or PerceptionConfig(), write=write, ensemble=ensemble)
     return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn", progress="replay",
                     describe=lambda o: f"{names.get(o.run_id, o.run_id)} {o.status}",
-                    on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "))
+                    on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "),
+                    cluster=cluster, shared=store.root)
 
 
 @dataclass(frozen=True)
@@ -470,7 +473,8 @@ class ReplaySetup:
     parameters ``names`` (default ``physics.mu_static``) are fitted to the runs instead, the fit is
     checked on the ``held_out`` runs (twins from the cloud with ``held_out_cloud``) and the
     calibrated parameter file is written to ``out``. ``ensemble``: replay each run with that many
-    twins drawn with ``seed`` (not with ``calibrate``)."""
+    twins drawn with ``seed`` (not with ``calibrate``). ``cluster``: the Dask cluster the replays
+    run on (not with ``calibrate``)."""
 
     runs: tuple[str, ...] = ()
     params_file: Path | None = None
@@ -483,6 +487,7 @@ class ReplaySetup:
     out: Path = Path("replay-calibrated.toml")
     ensemble: int | None = None
     seed: int = 0
+    cluster: str | None = None
 
 
 @dataclass(frozen=True)
@@ -509,10 +514,12 @@ def run_replay(store_root: Path, setup: ReplaySetup) -> ReplayResult:
     params = load_params(setup.params_file)
     if setup.ensemble is not None and setup.calibrate:
         raise ReplayError("--ensemble replays the runs; --calibrate fits single twins: use one of them")
+    if setup.cluster is not None and setup.calibrate:
+        raise ReplayError("--cluster runs replays; --calibrate runs on this machine (use --jobs)")
     if not setup.calibrate:
         ens = None if setup.ensemble is None else Ensemble(setup.ensemble, setup.seed)
         return ReplayResult(tuple(replay_runs(store_root, setup.runs, params, truth=setup.truth,
-                                              jobs=setup.jobs, ensemble=ens)))
+                                              jobs=setup.jobs, ensemble=ens, cluster=setup.cluster)))
     report = calibrate_runs(store_root, setup.runs, params, setup.names or ("physics.mu_static",), setup.out,
                             held_out=setup.held_out, truth=setup.truth, jobs=setup.jobs,
                             held_out_truth=False if setup.held_out_cloud else None)

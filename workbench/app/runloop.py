@@ -1,4 +1,5 @@
-"""The one loop that runs a use case over many items (bags, runs), in this process or a process pool.
+"""The one loop that runs a use case over many items (bags, runs): here, in a process pool, or on a
+Dask cluster (:mod:`workbench.app.cluster`, only when a cluster is named).
 
 Ingest, ``workbench features``, push detection and replay all go through :func:`run_each`: results
 come back in item order, ``on_result`` hears each as it is ready, and a failure of one item is that
@@ -18,6 +19,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Literal, TypeVar
 
 from workbench.app.faults import RUN_FAULTS
@@ -41,7 +43,8 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
              in_process: Callable[[T], R] | None = None,
              start_method: StartMethod | None = None,
              progress: str | None = None,
-             describe: Callable[[R], str] | None = None) -> list[R]:
+             describe: Callable[[R], str] | None = None,
+             cluster: str | None = None, shared: Path | None = None) -> list[R]:
     """``work(item)`` for every item, in ``jobs`` worker processes when ``jobs > 1`` and there is
     more than one item, else here (``in_process`` replaces ``work`` then, e.g. to use threads that
     a pool worker must not start).
@@ -52,11 +55,18 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
     one); ``start_method`` picks the pool's (``spawn`` for libraries that do not survive a fork).
     ``progress`` names the work for the progress listener (:mod:`workbench.core.progress`), which
     hears ``describe(result)`` (default ``str(item)``) as each item is settled.
+
+    With ``cluster`` (an address: ``tcp://HOST:PORT`` or ``local:N``) every item is a task of that
+    Dask cluster instead (:func:`workbench.app.cluster.run_on_cluster`; ``jobs``, ``in_process`` and
+    ``start_method`` do not apply), whose workers must all see ``shared`` (the folder the tasks
+    write to) at the same path; results, ``on_result``, ``on_fault`` and progress are as here.
     """
     if progress is None:
-        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, None, None)
+        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, None, describe,
+                         cluster, shared, "task")
     with task(progress, len(items)) as advance:
-        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, advance, describe)
+        return _run_each(items, work, jobs, on_result, on_fault, in_process, start_method, advance, describe,
+                         cluster, shared, progress)
 
 
 def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
@@ -65,7 +75,8 @@ def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
               in_process: Callable[[T], R] | None,
               start_method: StartMethod | None,
               advance: Callable[[str], None] | None,
-              describe: Callable[[R], str] | None) -> list[R]:
+              describe: Callable[[R], str] | None,
+              cluster: str | None, shared: Path | None, label: str) -> list[R]:
     results: list[R] = []
 
     def settle(item: T, get: Callable[[], R]) -> None:
@@ -82,6 +93,11 @@ def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
         if advance is not None:
             advance(describe(res) if describe is not None else str(item))
 
+    if cluster is not None and items:
+        from workbench.app.cluster import run_on_cluster
+
+        run_on_cluster(cluster, shared, items, work, settle, label)
+        return results
     if jobs <= 1 or len(items) <= 1:
         here = in_process or work
         for item in items:

@@ -8,11 +8,12 @@ fit, report) join it as their issues land.
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import json
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ from workbench.app.label import import_labels
 from workbench.app.model import ModelSetup, fit_model
 from workbench.app.perception import PerceptionConfig
 from workbench.app.report import make_report
+from workbench.app.runloop import run_each
 from workbench.core import SimError, load_config
 from workbench.core.progress import task
 from workbench.features import PushConfig
@@ -39,15 +41,27 @@ def load_sim_config(path: Path | None) -> SimConfig:
 
 
 def simulate(n_runs: int, out_dir: Path, fmt: BagFormatName, seed: int, config: SimConfig, jobs: int,
-             on_done: Callable[[int, Path], None] | None = None) -> list[Path]:
-    """Simulate ``n_runs`` experiments into ``out_dir`` (bags plus ``<bag>.truth.json`` sidecars)."""
+             on_done: Callable[[int, Path], None] | None = None, cluster: str | None = None) -> list[Path]:
+    """Simulate ``n_runs`` experiments into ``out_dir`` (bags plus ``<bag>.truth.json`` sidecars);
+    with ``cluster`` each run is a task of that Dask cluster (its workers write into ``out_dir``)."""
     with task("simulate", n_runs) as advance:
         def done(i: int, path: Path) -> None:
             if on_done is not None:
                 on_done(i, path)
             advance(path.name)
 
-        return simulate_campaign(n_runs, out_dir, fmt, seed, config, jobs, on_done=done)
+        if cluster is None:
+            return simulate_campaign(n_runs, out_dir, fmt, seed, config, jobs, on_done=done)
+        out = Path(out_dir).absolute()  # the workers may run elsewhere
+        return simulate_campaign(n_runs, out, fmt, seed, config, jobs, on_done=done,
+                                 run_map=functools.partial(_on_cluster, cluster, out))
+
+
+def _on_cluster(cluster: str, out_dir: Path, work: Callable[[int], str], indices: Sequence[int],
+                done: Callable[[int, str], None]) -> None:
+    """The campaign's runs as tasks of ``cluster`` (:func:`~workbench.app.runloop.run_each`)."""
+    order = iter(indices)
+    run_each(indices, work, on_result=lambda path: done(next(order), path), cluster=cluster, shared=out_dir)
 
 
 @dataclass

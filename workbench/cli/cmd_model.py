@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err, format_table, split_list
+from workbench.cli.common import DEFAULT_STORE, ClusterOpt, StoreOpt, echo_err, format_table, split_list
 from workbench.cli.skipped import echo_skipped, skipped_status
 from workbench.core import suffix_help
 
@@ -79,14 +79,17 @@ def push_events(
     force: Annotated[bool, typer.Option("--force", help="Recompute runs already done with this config.")]
     = False,
     json_out: JsonOpt = False,
+    cluster: ClusterOpt = None,
 ) -> int:
     """Detect the pushes in stored runs' force streams (tare, onset, f_max, plateau, outcome guess)."""
+    from workbench.app.cluster import cluster_address
     from workbench.app.push import compute_push_events, load_push_config, skipped_pushes
     from workbench.cli.output import echo_json, format_rows
     from workbench.cli.progress import feedback
 
     with feedback(item_lines=True, err=json_out):
-        results = compute_push_events(store, load_push_config(config), split_list(runs) or None, force=force)
+        results = compute_push_events(store, load_push_config(config), split_list(runs) or None, force=force,
+                                      cluster=cluster_address(cluster, config))
     skipped = skipped_pushes(results)
     if json_out:
         echo_json([_push_record(r) for r in results])

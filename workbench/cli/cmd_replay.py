@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from workbench.cli.common import DEFAULT_STORE, StoreOpt, format_table
+from workbench.cli.common import DEFAULT_STORE, ClusterOpt, StoreOpt, format_table
 from workbench.cli.skipped import echo_skipped, skipped_status
 
 if TYPE_CHECKING:
@@ -127,17 +127,19 @@ def replay(runs: RunsArg, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = N
            jobs: JobsOpt = 1, json_out: JsonOpt = False, do_calibrate: CalibrateOpt = False,
            param: ParamOpt = None, held_out: HeldOutOpt = None, held_out_cloud: HeldOutCloudOpt = False,
            out: OutOpt = Path("replay-calibrated.toml"), ensemble: EnsembleOpt = None,
-           seed: SeedOpt = 0) -> int:
+           seed: SeedOpt = 0, cluster: ClusterOpt = None) -> int:
     """Replay each run's logged push against a twin built from its point cloud (or its ground truth).
 
     A run that cannot be replayed is a SKIPPED line with its status and reason; the command exits 3
     (1 when no run could be replayed)."""
+    from workbench.app.cluster import cluster_address
     from workbench.app.replay import ReplaySetup, run_replay
     from workbench.cli.progress import feedback
 
     setup = ReplaySetup(runs=tuple(runs), params_file=params, truth=truth, jobs=jobs, calibrate=do_calibrate,
                         names=tuple(param or ()), held_out=tuple(held_out or ()),
-                        held_out_cloud=held_out_cloud, out=out, ensemble=ensemble, seed=seed)
+                        held_out_cloud=held_out_cloud, out=out, ensemble=ensemble, seed=seed,
+                        cluster=cluster_address(cluster, params))
     with feedback(item_lines=True, err=json_out):  # a line per run (on stderr under --json)
         res = run_replay(store, setup)
     if res.calibration is not None:

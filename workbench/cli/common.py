@@ -16,12 +16,30 @@ if TYPE_CHECKING:
 
     from workbench.app.outcome import Outcome
 
-__all__ = ["DEFAULT_STORE", "EXIT_DAMAGED", "EXIT_FAILURE", "EXIT_OK", "EXIT_USAGE", "StoreOpt",
-           "echo_err", "exit_status", "format_table", "split_list"]
+__all__ = [
+    "DEFAULT_STORE",
+    "EXIT_DAMAGED",
+    "EXIT_FAILURE",
+    "EXIT_OK",
+    "EXIT_USAGE",
+    "ClusterOpt",
+    "StoreOpt",
+    "echo_err",
+    "exit_status",
+    "format_table",
+    "split_list",
+]
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_DAMAGED = 0, 1, 2, 3
 
 _EXIT_BY_OUTCOME: Mapping[Outcome, int] = {"ok": EXIT_OK, "partial": EXIT_DAMAGED, "failed": EXIT_FAILURE}
+
+ClusterOpt = Annotated[
+    str | None,
+    typer.Option("--cluster", help="Run on a Dask cluster: tcp://HOST:PORT (a running 'dask scheduler') or "
+                 "local:N (N local worker processes) (default: the config file's cluster address, else "
+                 "this machine)."),
+]
 
 StoreOpt = Annotated[
     Path,

@@ -20,6 +20,7 @@ from workbench import __version__
 from workbench.cli.common import (
     DEFAULT_STORE,
     EXIT_OK,
+    ClusterOpt,
     StoreOpt,
     echo_err,
     exit_status,
@@ -79,8 +80,10 @@ def ingest(
     profile: Annotated[str | None, typer.Option("--profile", help="Feature profile: paper (default) or "
                                                 "study-code (the published code's parameters).")]
     = None,
+    cluster: ClusterOpt = None,
 ) -> int:
     """Read bags into the store: runs, topics, frames, wrench, tf, poses and a viewing copy of clouds."""
+    from workbench.app.cluster import cluster_address
     from workbench.app.intake import ingest_inputs, load_ingest_setup
     from workbench.cli.output import status_line
     from workbench.cli.progress import feedback
@@ -89,6 +92,7 @@ def ingest(
                               features=not no_features)
     with feedback():
         batch = ingest_inputs(paths, store, setup, force=force, jobs=jobs,
+                              cluster=cluster_address(cluster, config),
                               on_result=lambda r: typer.echo(status_line(r)))
     damaged = f" ({batch.n_damaged} damaged, partly read)" if batch.n_damaged else ""
     typer.echo(f"{batch.n_stored} of {len(batch.results)} input(s) stored in {store}{damaged}")
@@ -105,10 +109,12 @@ def features(
     profile: Annotated[str | None, typer.Option("--profile", help="paper (default) or study-code.")]
     = None,
     force: Annotated[bool, typer.Option("--force", help="Recompute features that exist.")] = False,
+    cluster: ClusterOpt = None,
 ) -> int:
     """Compute perception features (the obstacles table) for stored runs, re-reading their bags.
 
     A run whose features cannot be computed is a SKIPPED line (exit 3; 1 when every run failed)."""
+    from workbench.app.cluster import cluster_address
     from workbench.app.perception import compute_features, load_perception_config, skipped_features
     from workbench.cli.output import feature_line
     from workbench.cli.progress import feedback
@@ -117,6 +123,7 @@ def features(
     typer.echo(f"feature config {cfg.key}")
     with feedback():
         results = compute_features(store, cfg, split_list(runs_), force=force,
+                                   cluster=cluster_address(cluster, config),
                                    on_result=lambda r: typer.echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
@@ -235,15 +242,17 @@ def simulate(
     config: Annotated[Path | None, typer.Option("--config", help="TOML config ([sim] section).")]
     = None,
     jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
+    cluster: ClusterOpt = None,
 ) -> int:
     """Simulate a pushing campaign in MuJoCo and write it as real bags with ground-truth sidecars."""
+    from workbench.app.cluster import cluster_address
     from workbench.app.simulate import load_sim_config
     from workbench.app.simulate import simulate as run_simulate
     from workbench.cli.progress import feedback
 
     cfg = load_sim_config(config)
     with feedback():
-        paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs,
+        paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs, cluster=cluster_address(cluster, config),
                              on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"))
     typer.echo(f"wrote {len(paths)} bag(s) to {out}")
     return EXIT_OK

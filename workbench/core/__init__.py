@@ -12,6 +12,7 @@ from workbench.core.deps import require
 from workbench.core.errors import (
     AnalysisError,
     BagError,
+    ClusterError,
     ConfigError,
     DecodeError,
     FeatureError,
@@ -32,6 +33,7 @@ __all__ = [
     "SUFFIX_FORMATS",
     "AnalysisError",
     "BagError",
+    "ClusterError",
     "ConfigError",
     "DecodeError",
     "FeatureError",

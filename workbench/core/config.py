@@ -28,7 +28,7 @@ T = TypeVar("T")
 #: The top-level tables of the one TOML config file, each read by the layer that owns it. A table
 #: not in this list is an error (a misspelt ``[featurs]`` would otherwise leave every default in use).
 SECTIONS: tuple[str, ...] = ("ingest", "frames", "features", "push", "dataset", "model", "labels", "sim",
-                             "replay")
+                             "replay", "cluster")
 
 
 def read_config_file(path: Path) -> dict[str, Any]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "AnalysisError",
     "BagError",
+    "ClusterError",
     "ConfigError",
     "DecodeError",
     "FeatureError",
@@ -72,6 +73,10 @@ class LabelError(WorkbenchError):
 
 class ReplayError(WorkbenchError):
     """replay layer: the twin cannot be built or run."""
+
+
+class ClusterError(WorkbenchError):
+    """app layer: the Dask cluster cannot be reached, cannot see the store, or lost a task's workers."""
 
 
 class SimError(WorkbenchError):

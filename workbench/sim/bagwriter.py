@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import functools
 import json
+import shutil
+import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -276,19 +278,52 @@ _WRITERS: dict[str, Callable[[ExperimentResult, Path, str], None]] = {
 def write_experiment(result: ExperimentResult, out_dir: Path, fmt: BagFormatName) -> Path:
     """Write ``result`` as a bag of format ``fmt`` in ``out_dir`` plus its ``<name>.truth.json``.
 
-    Returns the bag's path (a file, or the rosbag2 directory). Refuses to overwrite: raises
-    :class:`SimError` when the bag already exists."""
+    Returns the bag's path (a file, or the rosbag2 directory). The sidecar is written first, then
+    the bag in a temporary folder beside it (``.<name>.tmp-*``), renamed into place when complete:
+    a bag in ``out_dir`` is always whole and has its sidecar. Writing the same run again (a retried
+    task whose first attempt finished) returns the path: a bag whose sidecar holds this very truth
+    is this run, since a run depends only on (config, seed, index). Refuses to overwrite anything
+    else: raises :class:`SimError` when another bag of that name exists."""
     if fmt not in _WRITERS:
         raise SimError(f"unknown bag format {fmt!r}; choose one of {', '.join(BAG_FORMATS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = bag_path(out, result.name, fmt)
-    if path.exists():
-        raise SimError(f"{path}: exists already; write the campaign to an empty folder or remove it")
     truth = truth_json(result.truth)
-    try:
-        _WRITERS[fmt](result, path, truth)
-    except (OSError, ValueError, TypeError, KeyError) as err:
-        raise SimError(f"{path}: cannot write the {fmt} bag ({err})") from err
+    if path.exists():
+        if _same_truth(truth_path(out, result.name), truth):
+            return path
+        raise SimError(f"{path}: exists already; write the campaign to an empty folder or remove it")
     write_text_atomic(truth_path(out, result.name), truth)
+    tmp = Path(tempfile.mkdtemp(dir=out, prefix=f"{TEMP_PREFIX}{result.name}.tmp-"))
+    try:
+        try:
+            _WRITERS[fmt](result, tmp / path.name, truth)
+        except (OSError, ValueError, TypeError, KeyError) as err:
+            raise SimError(f"{path}: cannot write the {fmt} bag ({err})") from err
+        try:
+            (tmp / path.name).rename(path)
+        except OSError as err:  # a directory bag that appeared meanwhile (the same run, twice at once)
+            if not (path.exists() and _same_truth(truth_path(out, result.name), truth)):
+                raise SimError(f"{path}: cannot move the written bag into place ({err})") from err
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     return path
+
+
+TEMP_PREFIX = "."
+"""Temporary folders of bags being written are ``.<name>.tmp-*`` in the campaign folder."""
+
+
+def remove_partial_bags(out_dir: Path) -> None:
+    """Remove the temporary folders of bags whose writer died (``.<name>.tmp-*`` in ``out_dir``)."""
+    for tmp in Path(out_dir).glob(f"{TEMP_PREFIX}*.tmp-*"):
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _same_truth(sidecar: Path, truth: str) -> bool:
+    try:
+        return sidecar.read_text(encoding="utf-8") == truth
+    except OSError:
+        return False

@@ -13,10 +13,11 @@ is simulated.
 
 from __future__ import annotations
 
+import functools
 import json
 import multiprocessing
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -28,6 +29,7 @@ from workbench.sim.bagwriter import (
     BAG_FORMATS,
     BagFormatName,
     bag_path,
+    remove_partial_bags,
     truth_json,
     truth_path,
     write_experiment,
@@ -42,9 +44,14 @@ from workbench.sim.experiment import (
 )
 from workbench.store import write_text_atomic
 
-__all__ = ["CAMPAIGN_FILE", "simulate_campaign"]
+__all__ = ["CAMPAIGN_FILE", "RunMap", "simulate_campaign"]
 
 CAMPAIGN_FILE = "campaign.json"
+
+RunMap = Callable[[Callable[[int], str], Sequence[int], Callable[[int, str], None]], None]
+"""An executor the caller picks for the runs to simulate: called with the work of one run (run
+index -> the bag's path, picklable), the run indices, and what to call with (index, path) as each
+finishes, in index order."""
 
 
 def _limit_threads() -> None:
@@ -55,7 +62,7 @@ def _limit_threads() -> None:
     threadpool_limits(1)
 
 
-def _run_one(config: SimConfig, seed: int, index: int, out_dir: str, fmt: BagFormatName) -> str:
+def _run_one(config: SimConfig, seed: int, index: int, *, out_dir: str, fmt: BagFormatName) -> str:
     result = simulate_experiment(config, seed, index)
     return str(write_experiment(result, Path(out_dir), fmt))
 
@@ -121,11 +128,13 @@ def _campaign_record(config: SimConfig, seed: int, fmt: str, paths: list[Path]) 
 
 def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mcap", seed: int = 0,
                       config: SimConfig | None = None, jobs: int = 1,
-                      on_done: Callable[[int, Path], None] | None = None) -> list[Path]:
+                      on_done: Callable[[int, Path], None] | None = None,
+                      run_map: RunMap | None = None) -> list[Path]:
     """Simulate runs ``0 .. n_runs - 1`` and write them to ``out_dir`` as ``fmt`` bags.
 
-    ``jobs`` worker processes (spawned, one BLAS thread each) share the runs; ``on_done(index, path)``
-    is called in the parent as each run finishes. Returns the bag paths in run order."""
+    ``jobs`` worker processes (spawned, one BLAS thread each) share the runs, or ``run_map`` runs
+    them (e.g. on a cluster; ``jobs`` unused); ``on_done(index, path)`` is called in the parent as
+    each run finishes. Returns the bag paths in run order."""
     if n_runs < 1:
         raise SimError(f"'n_runs' must be at least 1; got {n_runs}")
     if fmt not in BAG_FORMATS:
@@ -140,16 +149,23 @@ def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mca
         if on_done is not None:
             on_done(i, paths[i])
     todo = [i for i in range(n_runs) if i not in paths]
-    if jobs == 1 or len(todo) <= 1:
+    if run_map is not None and todo:
+        def finished(i: int, path: str) -> None:
+            paths[i] = Path(path)
+            if on_done is not None:
+                on_done(i, paths[i])
+
+        run_map(functools.partial(_run_one, cfg, seed, out_dir=str(out), fmt=fmt), todo, finished)
+    elif jobs == 1 or len(todo) <= 1:
         for i in todo:
-            paths[i] = Path(_run_one(cfg, seed, i, str(out), fmt))
+            paths[i] = Path(_run_one(cfg, seed, i, out_dir=str(out), fmt=fmt))
             if on_done is not None:
                 on_done(i, paths[i])
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=min(jobs, len(todo), os.cpu_count() or jobs), mp_context=ctx,
                                  initializer=_limit_threads) as pool:
-            futures = {pool.submit(_run_one, cfg, seed, i, str(out), fmt): i for i in todo}
+            futures = {pool.submit(_run_one, cfg, seed, i, out_dir=str(out), fmt=fmt): i for i in todo}
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -163,5 +179,6 @@ def simulate_campaign(n_runs: int, out_dir: Path, fmt: BagFormatName = "ros2-mca
                     if on_done is not None:
                         on_done(i, paths[i])
     ordered = [paths[i] for i in range(n_runs)]
+    remove_partial_bags(out)  # what workers that died mid-bag left (their runs were written again)
     write_text_atomic(out / CAMPAIGN_FILE, _campaign_record(cfg, seed, fmt, ordered))
     return ordered
