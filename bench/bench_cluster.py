@@ -124,7 +124,8 @@ def main() -> None:
         store = work / "store"
         from distributed import LocalCluster
 
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as warm:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                          scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}) as warm:
             address = warm.scheduler_address
             _in_process(bags, store, 1, address)  # warm the workers' imports
             for _ in range(args.repeat):

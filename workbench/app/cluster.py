@@ -108,7 +108,7 @@ def open_client(address: str) -> Iterator[Client]:
         if local is not None:
             cluster = stack.enter_context(LocalCluster(  # type: ignore[no-untyped-call]
                 n_workers=int(local.group(1)), threads_per_worker=1, processes=True, dashboard_address=None,
-                silence_logs=logging.ERROR))
+                silence_logs=logging.ERROR, scheduler_kwargs=_QUIET_SCHEDULER))
             client = stack.enter_context(Client(cluster))  # type: ignore[no-untyped-call]
         else:
             try:
@@ -123,6 +123,11 @@ def open_client(address: str) -> Iterator[Client]:
                 raise ClusterError(f"the Dask scheduler at {address} has no workers after "
                                    f"{CONNECT_TIMEOUT_S} s; start some with 'dask worker {address}'") from err
         yield client
+
+
+_QUIET_SCHEDULER = {"dashboard_address": "127.0.0.1:0"}
+"""No dashboard; the scheduler's HTTP routes (health, metrics) on a free loopback port, not on
+8787, which another cluster may hold."""
 
 
 def _reason(err: BaseException) -> str:
