@@ -410,17 +410,22 @@ def check_topics(paths: Iterable[Path], topics: Sequence[str]) -> None:
 
 def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, force: bool = False,
            jobs: int = 1, perception: PerceptionConfig | None = None, push: PushConfig | None = None,
-           on_result: Callable[[IngestResult], None] | None = None) -> list[IngestResult]:
+           on_result: Callable[[IngestResult], None] | None = None,
+           cluster: str | None = None) -> list[IngestResult]:
     """Ingest every bag found under ``paths`` (files and folders, searched recursively).
 
     Inputs are processed in ``jobs`` worker processes; results come back in input order and are
     also passed to ``on_result`` as each finishes. ``perception`` computes the features of every
     frame with that config (``None``: decoded data only; ``workbench features`` can add them later);
     ``push`` detects the push events of each run's force stream (``workbench push-events`` later).
-    With ``jobs > 1`` a bag larger than ``config.split_bytes`` is read by one task per chunk range,
-    merged into one run (see the module docstring).
+    With ``jobs > 1`` (or on a cluster) a bag larger than ``config.split_bytes`` is read by one task
+    per chunk range, merged into one run (see the module docstring). With ``cluster``
+    (:func:`~workbench.app.runloop.run_each`) each bag (or part) is a task of that Dask cluster, its
+    paths absolute (the workers may run elsewhere) and ``jobs`` unused.
     """
     bags = find_bags(list(paths))
+    if cluster is not None:
+        bags, store_root = [b.absolute() for b in bags], Path(store_root).absolute()
     check_topics(bags, config.topics)
     Store.open(store_root, create=True)
     work = functools.partial(ingest_one, store_root=store_root, config=config, force=force,
@@ -429,11 +434,12 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
     with ExitStack() as stack:
         # Parts pay off only when they run side by side: with one worker a bag is read whole.
-        splits = {bag: plan for bag in bags if jobs > 1
+        side_by_side = jobs > 1 or cluster is not None
+        splits = {bag: plan for bag in bags if side_by_side
                   and (plan := _SplitIngest.plan(bag, store_root, config, force, stack)) is not None}
         if not splits:
             return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
-                            describe=_describe)
+                            describe=_describe, cluster=cluster, shared=store_root)
         tasks: list[Path | PartTask] = []
         for bag in bags:
             tasks.extend(splits[bag].tasks() if bag in splits else [bag])
@@ -450,7 +456,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
                 on_result(result)
 
         run_each(tasks, functools.partial(_task, whole=work), jobs=jobs, on_result=settled,
-                 in_process=functools.partial(_task, whole=here), progress="ingest", describe=_describe)
+                 in_process=functools.partial(_task, whole=here), progress="ingest", describe=_describe,
+                 cluster=cluster, shared=store_root)
         return results
 
 

@@ -333,6 +333,7 @@ def replay_runs(
     write: bool = True,
     on_result: Callable[[ReplayOutcome], None] | None = None,
     ensemble: Ensemble | None = None,
+    cluster: str | None = None,
 ) -> list[ReplayOutcome]:
     """Replay the runs (all committed runs when ``run_ids`` is empty) and store the results.
 
@@ -342,7 +343,8 @@ def replay_runs(
     why (a worker that died is a ``failed`` outcome too). Results come back in run order;
     ``on_result`` sees each as it is ready. With ``ensemble`` each run is replayed by that many twins
     (:func:`~workbench.replay.replay_ensemble`; the runs, not the twins, go to the workers) and its
-    results are stored under their own key (:func:`replay_key`).
+    results are stored under their own key (:func:`replay_key`). With ``cluster`` each run is a task
+    of that Dask cluster (:func:`~workbench.app.runloop.run_each`; ``jobs`` unused).
     """
     store = Store.open(store_root)
     ids = store.resolve_runs(run_ids) if run_ids else store.run_ids()
@@ -351,7 +353,8 @@ def replay_runs(
                              perception=perception or PerceptionConfig(), write=write, ensemble=ensemble)
     return run_each(ids, work, jobs=jobs, on_result=on_result, start_method="spawn", progress="replay",
                     describe=lambda o: f"{names.get(o.run_id, o.run_id)} {o.status}",
-                    on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "))
+                    on_fault=lambda rid, err: _failed(rid, truth, err, "the replay worker failed: "),
+                    cluster=cluster, shared=store.root)
 
 
 @dataclass(frozen=True)
@@ -479,7 +482,8 @@ class ReplaySetup:
     twins drawn with ``seed`` (from the parameter file's ``[replay.ensemble]`` priors, else the
     nominal ones). ``objective`` of a calibration: ``likelihood`` (the posterior by ensemble
     likelihood, :func:`~workbench.app.calibrate.calibrate_by_likelihood`, ``ensemble`` twins per
-    run and point, 8 by default) or ``nrmse`` (one twin's mean ``nrmse_50ms``, minimised)."""
+    run and point, 8 by default) or ``nrmse`` (one twin's mean ``nrmse_50ms``, minimised).
+    ``cluster``: the Dask cluster the replays run on (not with ``calibrate``)."""
 
     runs: tuple[str, ...] = ()
     params_file: Path | None = None
@@ -493,6 +497,7 @@ class ReplaySetup:
     ensemble: int | None = None
     seed: int = 0
     objective: str = "likelihood"
+    cluster: str | None = None
 
 
 CALIBRATION_OBJECTIVES = ("likelihood", "nrmse")
@@ -533,10 +538,12 @@ def run_replay(store_root: Path, setup: ReplaySetup) -> ReplayResult:
     if setup.objective not in CALIBRATION_OBJECTIVES:
         raise ReplayError(f"unknown calibration objective {setup.objective!r}; choose from "
                           f"{', '.join(CALIBRATION_OBJECTIVES)}")
+    if setup.cluster is not None and setup.calibrate:
+        raise ReplayError("--cluster runs replays; --calibrate runs on this machine (use --jobs)")
     if not setup.calibrate:
         ens = None if setup.ensemble is None else Ensemble(setup.ensemble, setup.seed, priors)
         return ReplayResult(tuple(replay_runs(store_root, setup.runs, params, truth=setup.truth,
-                                              jobs=setup.jobs, ensemble=ens)))
+                                              jobs=setup.jobs, ensemble=ens, cluster=setup.cluster)))
     if setup.objective == "likelihood":
         from workbench.app.calibrate import calibrate_by_likelihood
 
