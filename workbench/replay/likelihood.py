@@ -8,11 +8,16 @@ combines that over every run of a campaign:
 - **Per run** (:func:`ensemble_loglik`): K twins drawn about the parameter value ``theta``
   (:func:`~workbench.replay.ensemble.draw_members`: each push's own friction scatters about
   ``theta`` by the prior's ``mu_sigma``, the mass by its ``mass_sigma``, the pose within its
-  uncertainty) replay the logged command. The log's peak and plateau force are scored by a
-  Gaussian synthetic likelihood (Wood 2010): the members' mean and covariance of (peak, plateau),
-  with ``floor_n`` squared added to the diagonal (the sensor and the 50 ms average; it keeps a
-  collapsed ensemble from scoring the log against zero spread). The logged outcome is scored by
-  ``p = (n_moved + 1/2) / (K + 1)`` (moved) or ``1 - p`` (held): never 0 or 1 for a finite ensemble.
+  uncertainty) replay the logged command. The likelihood factors as P(outcome) p(force | outcome).
+  The logged outcome is scored by ``p = (n_moved + 1/2) / (K + 1)`` (moved) or ``1 - p`` (held):
+  never 0 or 1 for a finite ensemble. The log's peak and plateau force are scored by a Gaussian
+  synthetic likelihood (Wood 2010) of the members with the logged outcome (all members when fewer
+  than two have it): their mean and covariance of (peak, plateau), with ``floor_n`` squared added
+  to the diagonal (the sensor and the 50 ms average; it keeps a collapsed ensemble from scoring the
+  log against zero spread). Scoring a held push's force against every member instead mixes the
+  twins held at the cap with the few that slid at a low friction draw; on a campaign simulated at
+  0.55 that pulled the estimate 9 % high (held rocks near the threshold then favour a higher friction
+  only because fewer twins slide).
   The members of a run use the same random draws at every ``theta`` (common random numbers), so
   the likelihood is a smooth function of ``theta`` rather than a noisy one.
 - **Campaign**: the log-likelihoods of the runs add (the pushes are independent experiments); the
@@ -121,6 +126,12 @@ def _score(case: ReplayCase, run: MemberRun, params: ReplayParams, k: int, seed:
     peak_log = float(np.median([c.peak_log_n for c in comps]))
     plateau_log = float(np.median([c.plateau_log_n for c in comps]))
     sim = np.array([[c.peak_sim_n, c.plateau_sim_n] for c in comps])
+    # p(force, outcome) = P(outcome) p(force | outcome): the logged force is scored against the twins
+    # whose rock did what the logged rock did (a held push's 20 N is not averaged with the twins that
+    # slid at a low friction draw), when at least two did; else against every twin.
+    same = np.array([m == case.log.moved for m in run.moved], dtype=bool)
+    if case.log.moved is not None and np.count_nonzero(same) >= 2:
+        sim = sim[same]
     force = synthetic_loglik(sim, [peak_log, plateau_log], floor_n)
     outcome = outcome_loglik(run.moved, case.log.moved)
     summary = None
@@ -283,7 +294,7 @@ def calibrate_likelihood(
         return {a.name: a.from_t(x) for a, x in zip(axes, t, strict=True)}
 
     def evaluate_points(points: Sequence[tuple[float, ...]]) -> None:
-        fresh = [p for p in dict.fromkeys(tuple(round(x, 9) for x in p) for p in points) if p not in done]
+        fresh = [p for p in dict.fromkeys(tuple(round(x, 6) for x in p) for p in points) if p not in done]
         if not fresh:
             return
         sets = [params.with_values(values_of(p)) for p in fresh]
@@ -316,7 +327,7 @@ def calibrate_likelihood(
         summary = _one_dimensional(axes[0], np.array([p[0] for p in keys]), total)
         method = "ensemble likelihood, posterior on a grid (PCHIP of the log posterior)"
     else:
-        near = {tuple(round(x, 9) for x in p) for r in rounds[-2:] for p in r}
+        near = {tuple(round(x, 6) for x in p) for r in rounds[-2:] for p in r}
         pts = [p for p in keys if p in near]
         summary = _laplace(axes, np.array(pts), np.array([table[p] for p in pts]))
         method = "ensemble likelihood, Laplace approximation about the best grid point"
