@@ -86,6 +86,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
     """Where each default the help shows really comes from."""
     from workbench.analysis import FitConfig
     from workbench.app.config import DEFAULT_STORE
+    from workbench.app.export import ExportSetup
     from workbench.app.ingest import ingest
     from workbench.app.label import export_labels, serve_labels
     from workbench.app.model import fit_model, predict, prepare_dataset
@@ -119,6 +120,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("evaluate", "--model-store"): ["--store"],
         ("report", "--out"): ["reports/<store name>/"],
         ("replay", "--param"): ["physics.mu_static"],  # app.replay.run_replay's literal
+        ("export-mcap", "--full"): ["the store's viewing copy"],  # app.export: the clouds table
     }
     real: dict[tuple[str, str], list[object]] = {
         ("ingest", "--jobs"): [default_of(ingest, "jobs")],
@@ -140,6 +142,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("replay", "--jobs"): [ReplaySetup().jobs],
         ("replay", "--out"): [ReplaySetup().out],
         ("replay", "--seed"): [ReplaySetup().seed],
+        ("export-mcap", "--format"): [default_of(ExportSetup, "fmt")],
     }
     # fit writes no file unless --out (the model is registered in the store); predict, report and the
     # dataset and export formats have no default value, their help says what is used instead

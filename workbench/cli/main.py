@@ -280,12 +280,14 @@ def demo(
 
 def _register_commands() -> None:
     from workbench.cli import cmd_check, cmd_config, cmd_inspect, cmd_label, cmd_model, cmd_replay, cmd_report
+    from workbench.cli.cmd_export import register as register_export
 
     cmd_model.register(app)
     cmd_inspect.register(app)
     cmd_check.register(app)
     cmd_report.register(app)
     cmd_replay.register(app)
+    register_export(app)
     app.add_typer(cmd_label.label_app, name="label")
     app.add_typer(cmd_config.config_app, name="config")
 

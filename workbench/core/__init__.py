@@ -21,6 +21,7 @@ from workbench.core.errors import (
     SimError,
     StoreError,
     UsageError,
+    ViewerError,
     WorkbenchError,
 )
 from workbench.core.formats import FILE_FORMATS, SUFFIX_FORMATS, format_for, suffix_help
@@ -43,6 +44,7 @@ __all__ = [
     "SimError",
     "StoreError",
     "UsageError",
+    "ViewerError",
     "WorkbenchError",
     "check_param",
     "config_from_mapping",

@@ -19,6 +19,7 @@ __all__ = [
     "SimError",
     "StoreError",
     "UsageError",
+    "ViewerError",
     "WorkbenchError",
 ]
 
@@ -76,3 +77,7 @@ class ReplayError(WorkbenchError):
 
 class SimError(WorkbenchError):
     """sim layer: scenes that cannot be built, rocks that do not settle."""
+
+
+class ViewerError(WorkbenchError):
+    """viewer layer: an export for Foxglove or Rerun cannot be written."""
