@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shlex
 from collections.abc import Iterator
 from pathlib import Path
 from urllib.error import HTTPError
@@ -173,6 +174,25 @@ def test_the_trace_and_cloud_endpoints_give_plottable_data(client: FlaskClient, 
     assert cloud["frame_index"] == 1
     assert cloud["frames"] == [0, 1]
     assert len(cloud["points"]) == 3 * len(cloud["classes"]) == 3 * 200
+
+
+def test_each_run_links_to_the_command_that_exports_it_for_foxglove(
+        client: FlaskClient, desk: LabelDesk, run_id: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from workbench.cli.main import main
+
+    command = client.get(f"/api/runs/{run_id}").get_json()["export_command"]
+    words = shlex.split(command)
+    name = desk.run(run_id).stem
+    assert words[:2] == ["workbench", "export-mcap"]
+    assert words[2] == name
+    assert words[words.index("--store") + 1] == str(desk.store.root)
+    monkeypatch.chdir(tmp_path)  # the command writes to ./exports
+    with pytest.raises(SystemExit) as exc:
+        main(words[1:])
+    assert exc.value.code == 0, capsys.readouterr().err
+    assert (tmp_path / "exports" / f"{name}.mcap").is_file()
+    assert (tmp_path / "exports" / "foxglove_layout.json").is_file()
 
 
 @pytest.fixture

@@ -49,7 +49,6 @@ __all__ = [
     "ExportResult",
     "ExportSetup",
     "ExportedRun",
-    "export_command",
     "export_runs",
     "load_scene",
 ]
@@ -97,14 +96,6 @@ class ExportResult:
     exported: tuple[ExportedRun, ...]
     layout: Path | None
     skipped: tuple[SkippedRun, ...] = ()
-
-
-def export_command(name: str, store_root: Path, out: str = "exports") -> str:
-    """The shell command that exports the run ``name`` of the store at ``store_root`` (what the
-    labelling page shows for each run)."""
-    import shlex
-
-    return f"workbench export-mcap {shlex.quote(name)} --store {shlex.quote(str(store_root))} --out {out}"
 
 
 def export_runs(store_root: Path, setup: ExportSetup,

@@ -225,6 +225,17 @@ class LabelDesk:
 
     # -- viewing ---------------------------------------------------------------------------------
 
+    def export_command(self, run_id: str, out: str = "exports") -> str:
+        """The shell command that writes the run as an MCAP for Foxglove (``workbench export-mcap``),
+        naming it by its bag name when no other run has that name, else by its id."""
+        import shlex
+
+        info = self.run(run_id)
+        same = [r for r in self._catalogue().values() if r.stem == info.stem]
+        name = info.stem if len(same) == 1 and info.stem else info.run_id
+        return (f"workbench export-mcap {shlex.quote(name)} --store {shlex.quote(str(self.store.root))} "
+                f"--out {shlex.quote(out)}")
+
     def trace(self, run_id: str, *, max_points: int = 2000) -> ForceTrace:
         """Force magnitude of the run, seconds since the run's start (see :func:`force_trace`)."""
         info = self.run(run_id)

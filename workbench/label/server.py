@@ -261,7 +261,8 @@ def create_app(desk: LabelDesk, *, author: str, allowed_hosts: Collection[str] |
     def _run(run_id: str) -> dict[str, object]:
         info = run_of(run_id)
         return {"run": _run_json(info), "label": _label_json(desk.label(run_id), desk),
-                "history": [_event_json(e) for e in desk.history(run_id)]}
+                "history": [_event_json(e) for e in desk.history(run_id)],
+                "export_command": desk.export_command(run_id)}
 
     @app.get("/api/runs/<run_id>/trace")
     def _trace(run_id: str) -> dict[str, object]:

@@ -190,6 +190,7 @@ async function selectRun(id) {
   const dur = r.duration_s === null ? "?" : r.duration_s.toFixed(1);
   $("run-meta").textContent = `${r.run_id} · ${r.format} · ${dur} s · ${r.n_frames} frames · ${r.n_wrench} `
     + `wrench samples · health ${r.health}${r.warnings.length ? ` (${r.warnings.join("; ")})` : ""}`;
+  $("run-export").textContent = detail.export_command;
   setLabel(detail.label, detail.history);
   hideBanner();
   const [trace, cloud] = await Promise.all([
@@ -720,6 +721,9 @@ async function start() {
   $("valid").addEventListener("change", () => save({ valid: $("valid").checked }));
   $("window-clear").addEventListener("click", () => save({ window: null }));
   $("undo").addEventListener("click", undo);
+  $("run-export-copy").addEventListener("click", () => {
+    navigator.clipboard?.writeText($("run-export").textContent);
+  });
   $("frame").addEventListener("change", () => {
     const c = state.cloud;
     if (c && c.frames.length) showFrame(c.frames[Number($("frame").value)]);
