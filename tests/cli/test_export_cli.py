@@ -3,6 +3,7 @@ with their exit status for an unknown run, a missing store and an output folder 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,3 +96,14 @@ def test_an_output_folder_that_cannot_be_written_is_a_one_line_error(
     assert str(out) in line
     assert "--out" in line
     assert "Traceback" not in res.out + res.err
+
+
+def test_rrd_without_the_rerun_extra_is_a_one_line_error_naming_the_extra(
+        cli: Cli, store: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun raises ImportError
+    res = cli("export-mcap", "flat_rock1_run001", "--store", store, "--out", tmp_path / "out",
+              "--format", "rrd")
+    assert res.code == 1
+    [line] = res.err.splitlines()
+    assert "'rerun' extra" in line
+    assert not (tmp_path / "out").exists()

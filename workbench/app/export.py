@@ -38,6 +38,7 @@ from workbench.viewer import (
     ObstacleView,
     PushMark,
     RunScene,
+    load_rerun,
     write_layout,
     write_mcap,
     write_rrd,
@@ -108,6 +109,8 @@ def export_runs(store_root: Path, setup: ExportSetup,
     and the others go on."""
     store = Store.open(store_root, readonly=True)
     run_ids = store.resolve_runs(setup.runs)
+    if setup.fmt == "rrd":
+        load_rerun()  # the extra is missing: one error before anything is written
     out = _output_dir(setup.out)
     write = EXPORT_FORMATS[setup.fmt]
     done: list[ExportedRun] = []

@@ -11,7 +11,7 @@ layout is written beside them (:func:`write_layout`)::
 
 from workbench.viewer.foxglove_mcap import CHANNELS, FORCE_NAMES, channel_name, write_mcap
 from workbench.viewer.layout import LAYOUT_FILE, layout_document, write_layout
-from workbench.viewer.rerun_rrd import ENTITIES, TIMELINE, write_rrd
+from workbench.viewer.rerun_rrd import ENTITIES, TIMELINE, load_rerun, write_rrd
 from workbench.viewer.scene import (
     GROUND_RGBA,
     HIGHLIGHT_RGBA,
@@ -46,6 +46,7 @@ __all__ = [
     "RunScene",
     "channel_name",
     "layout_document",
+    "load_rerun",
     "obstacle_rgba",
     "point_colours",
     "point_obstacles",

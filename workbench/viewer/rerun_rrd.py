@@ -22,7 +22,7 @@ from typing import Any, Final
 import numpy as np
 import numpy.typing as npt
 
-from workbench.core import require
+from workbench.core import ViewerError, WorkbenchError, require
 from workbench.viewer.scene import (
     HIGHLIGHT_RGBA,
     NORMAL_RGBA,
@@ -32,7 +32,7 @@ from workbench.viewer.scene import (
     point_colours,
 )
 
-__all__ = ["ENTITIES", "TIMELINE", "write_rrd"]
+__all__ = ["ENTITIES", "TIMELINE", "load_rerun", "write_rrd"]
 
 TIMELINE: Final = "stamp"
 """The recording's timeline: the bag's stamps as timestamps (integer ns)."""
@@ -42,10 +42,19 @@ ENTITIES: Final = {"cloud": "world/cloud", "obstacles": "world/obstacles",
 """The entity path of each kind of content."""
 
 
+def load_rerun() -> Any:
+    """The ``rerun`` module; a :class:`ViewerError` saying how to install it when it is missing."""
+    try:
+        return require("rerun", "export-mcap --format rrd")
+    except WorkbenchError as err:
+        raise ViewerError("--format rrd needs rerun-sdk, which is not installed: install the 'rerun' extra "
+                          "(pip install 'workbench[rerun]'; scripts/setup.sh installs it) or export an MCAP"
+                          ) from err
+
+
 def write_rrd(scene: RunScene, path: Path) -> Path:
     """Write ``scene`` to the Rerun recording ``path`` and return the path."""
-    rr: Any = require("rerun", "export-mcap --format rrd (install the 'rerun' extra: pip install "
-                      "'workbench[rerun]')")
+    rr = load_rerun()
     rec = rr.RecordingStream("workbench", recording_id=scene.run_id, send_properties=False)
     rec.set_log_time_enabled(False)  # the bag's stamps are the only clock: the same run, the same data
     rec.set_log_tick_enabled(False)
