@@ -107,3 +107,19 @@ def test_rrd_without_the_rerun_extra_is_a_one_line_error_naming_the_extra(
     [line] = res.err.splitlines()
     assert "'rerun' extra" in line
     assert not (tmp_path / "out").exists()
+
+
+def test_two_bags_of_one_name_get_two_files(tmp_path: Path) -> None:
+    from workbench.app.export import ExportSetup, export_runs
+    from workbench.store import Store
+
+    for folder, seed in (("day1", 0), ("day2", 1)):
+        (tmp_path / folder).mkdir()
+        write_bag(tmp_path / folder / "push.bag", "ros1", make_clouds(1, 200, seed=seed),
+                  make_wrenches(20, seed))
+    ingest([tmp_path / "day1", tmp_path / "day2"], tmp_path / "store", IngestConfig())
+    ids = Store.open(tmp_path / "store").run_ids()
+    res = export_runs(tmp_path / "store", ExportSetup(runs=tuple(ids), out=tmp_path / "out"))
+    assert [r.path.name for r in res.exported] == ["push.mcap", f"push-{ids[1][:12]}.mcap"]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(
+        ["foxglove_layout.json", "push.mcap", f"push-{ids[1][:12]}.mcap"])  # no temporary file left

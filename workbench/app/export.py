@@ -8,7 +8,8 @@ tf, the wrench samples, push events, labels and, when the store has a model, the
 predictions of the run. With ``full`` the clouds are read again from the run's bag at full
 resolution through the one frame source (:mod:`workbench.app.frames`). The result is a
 :class:`~workbench.viewer.RunScene` that :mod:`workbench.viewer` writes; one file per run, named
-after its bag, and the Foxglove layout beside the MCAP files.
+after its bag (with the run id appended when an earlier run of the same export had that name),
+written atomically, and the Foxglove layout beside the MCAP files.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from workbench.app.perception import PerceptionConfig
 from workbench.core import StoreError, UsageError, ViewerError, config_from_mapping
 from workbench.decode import Transform
 from workbench.io import Health, open_bag
-from workbench.store import LABEL_FIELDS, Store, bag_stem
+from workbench.store import LABEL_FIELDS, Store, atomic_path, bag_stem
 from workbench.viewer import (
     CloudFrame,
     ForceSeries,
@@ -116,18 +117,22 @@ def export_runs(store_root: Path, setup: ExportSetup,
     done: list[ExportedRun] = []
     skipped: dict[str, str] = {}
     robot_frames: list[str] = []
+    used: set[str] = set()  # two bags of one name in other folders: the second gets its id appended
     for run_id in run_ids:
         try:
             scene, notes = load_scene(store, run_id, full=setup.full)
-            path = out / f"{scene.name}.{setup.fmt}"
+            stem = scene.name if scene.name not in used else f"{scene.name}-{run_id[:12]}"
+            path = out / f"{stem}.{setup.fmt}"
             _refuse_source(store, run_id, path)
-            write(scene, path)
+            with atomic_path(path) as tmp:  # a run that fails half-way leaves no file
+                write(scene, tmp)
+            used.add(stem)
         except RUN_FAULTS as err:
             skipped[run_id] = fault_reason(err)
             continue
         except OSError as err:
-            raise ViewerError(f"cannot write {out / scene.name}.{setup.fmt} ({err.strerror or err}); check "
-                              "--out") from err
+            where = err.filename or out
+            raise ViewerError(f"cannot write {where} ({err.strerror or err}); check --out") from err
         robot_frames.append(scene.robot_frame)
         item = ExportedRun(run_id, scene.name, path, len(scene.frames),
                            sum(len(f.points_m) for f in scene.frames),
