@@ -20,6 +20,7 @@ __all__ = [
     "SimError",
     "StoreError",
     "UsageError",
+    "ViewerError",
     "WorkbenchError",
 ]
 
@@ -81,3 +82,7 @@ class ClusterError(WorkbenchError):
 
 class SimError(WorkbenchError):
     """sim layer: scenes that cannot be built, rocks that do not settle."""
+
+
+class ViewerError(WorkbenchError):
+    """viewer layer: an export for Foxglove or Rerun cannot be written."""
