@@ -55,6 +55,7 @@ def campaign(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return bags
 
 
+@pytest.mark.timeout(1800)  # twenty ingests and re-ingests: about 150 s on a quiet machine, 600 s+ at load 14
 def test_twenty_kills_of_a_parallel_ingest_lose_nothing_and_leave_no_process(
         tmp_path: Path, campaign: Path) -> None:
     clean_store = tmp_path / "clean"

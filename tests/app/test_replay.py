@@ -220,6 +220,7 @@ def test_the_command_leaves_errors_to_the_one_boundary(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # 25 evaluations of 8 twins: about 3 min on a quiet machine, 10+ at load 14
 def test_friction_calibrated_on_true_geometry_lowers_the_error_of_held_out_cloud_twins(
         tmp_path_factory: pytest.TempPathFactory) -> None:
     out = tmp_path_factory.mktemp("slippery")
@@ -255,7 +256,7 @@ def test_a_likelihood_calibration_gives_a_posterior_and_a_file_to_draw_ensembles
     lo, hi = post.interval["physics.mu_static"]
     assert lo < post.mean["physics.mu_static"] < hi
     assert 0.25 < post.mean["physics.mu_static"] < 0.6  # the campaign's friction is 0.4
-    assert len(post.path) == 9
+    assert 9 <= len(post.path) <= 11  # 7 coarse values, then 2 to 4 about the best
     assert post.runs == tuple(ids[:4])
     assert rep.held_out_runs == tuple(ids[4:])
     assert rep.held_out_nominal is not None

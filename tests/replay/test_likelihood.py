@@ -20,7 +20,7 @@ from workbench.replay import (
     load_priors,
     write_params,
 )
-from workbench.replay.likelihood import outcome_loglik, synthetic_loglik
+from workbench.replay.likelihood import kde_loglik, outcome_loglik, synthetic_loglik
 
 
 def test_synthetic_loglik_is_the_gaussian_of_the_members_mean_and_spread() -> None:
@@ -36,6 +36,19 @@ def test_synthetic_loglik_is_the_gaussian_of_the_members_mean_and_spread() -> No
     assert synthetic_loglik(sim, mean) > synthetic_loglik(sim, mean + 3.0)
     collapsed = np.tile([10.0, 6.0], (8, 1))
     assert math.isfinite(synthetic_loglik(collapsed, [10.2, 6.0], floor_n=0.5))
+
+
+def test_the_kernel_density_keeps_an_ensembles_two_modes_apart() -> None:
+    # Most twins hold at the 20 N cap, two tip over with 11 N plateaus: a log at the cap is likely
+    # under the density (the share of twins there), unlikely under one Gaussian of them all.
+    twins = np.array([[20.0, 20.0]] * 5 + [[20.0, 10.8], [20.0, 11.1]])
+    log = [20.0, 19.9]
+    at_cap = kde_loglik(twins[:5], log)
+    assert kde_loglik(twins, log) == pytest.approx(at_cap + math.log(5 / 7), abs=0.05)
+    assert synthetic_loglik(twins, log) < kde_loglik(twins, log) - 1.5
+    # One member: a Gaussian of the floor's width about it.
+    assert kde_loglik([[10.0, 8.0]], [10.5, 8.0], floor_n=0.5) == pytest.approx(
+        -0.5 * (1.0 + 2 * math.log(2 * math.pi * 0.25)))
 
 
 def test_outcome_loglik_never_says_impossible() -> None:

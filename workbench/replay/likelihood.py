@@ -10,14 +10,16 @@ combines that over every run of a campaign:
   ``theta`` by the prior's ``mu_sigma``, the mass by its ``mass_sigma``, the pose within its
   uncertainty) replay the logged command. The likelihood factors as P(outcome) p(force | outcome).
   The logged outcome is scored by ``p = (n_moved + 1/2) / (K + 1)`` (moved) or ``1 - p`` (held):
-  never 0 or 1 for a finite ensemble. The log's peak and plateau force are scored by a Gaussian
-  synthetic likelihood (Wood 2010) of the members with the logged outcome (all members when fewer
-  than two have it): their mean and covariance of (peak, plateau), with ``floor_n`` squared added
-  to the diagonal (the sensor and the 50 ms average; it keeps a collapsed ensemble from scoring the
-  log against zero spread). Scoring a held push's force against every member instead mixes the
-  twins held at the cap with the few that slid at a low friction draw; on a campaign simulated at
-  0.55 that pulled the estimate 9 % high (held rocks near the threshold then favour a higher friction
-  only because fewer twins slide).
+  never 0 or 1 for a finite ensemble. The log's peak and plateau force are scored by a kernel
+  density of the members with the logged outcome (all members when fewer than two have it): one
+  Gaussian per member (:func:`kde_loglik`), its width a robust Silverman bandwidth of the members plus
+  ``floor_n`` in quadrature (the sensor and the 50 ms average; it keeps a collapsed ensemble from
+  scoring the log against zero spread). Why not one Gaussian of the members' mean and covariance
+  (Wood's synthetic likelihood, :func:`synthetic_loglik`): the twins of a push near a threshold are
+  two populations, e.g. most held at the 20 N cap while two tip over below the moved threshold with
+  11 N plateaus; one Gaussian then scores the logged 20 N as unlikely and, on a campaign simulated
+  at friction 0.55, pulled the estimate 9 % high (0.60); so did scoring held logs against twins
+  that slid.
   The members of a run use the same random draws at every ``theta`` (common random numbers), so
   the likelihood is a smooth function of ``theta`` rather than a noisy one.
 - **Campaign**: the log-likelihoods of the runs add (the pushes are independent experiments); the
@@ -65,6 +67,7 @@ __all__ = [
     "RunLikelihood",
     "calibrate_likelihood",
     "ensemble_loglik",
+    "kde_loglik",
     "outcome_loglik",
     "synthetic_loglik",
 ]
@@ -112,6 +115,30 @@ def synthetic_loglik(sim: npt.ArrayLike, observed: npt.ArrayLike,
     return float(-0.5 * (d @ np.linalg.solve(cov, d) + logdet))
 
 
+def kde_loglik(sim: npt.ArrayLike, observed: npt.ArrayLike, floor_n: float = LIKELIHOOD_FLOOR_N) -> float:
+    """Log-density of ``observed`` (d,) under the members ``sim`` (k, d) as a kernel density: one
+    Gaussian per member, per statistic a bandwidth ``sqrt(h**2 + floor_n**2)`` with ``h`` Silverman's
+    rule on a robust spread (``1.06 * 1.4826 MAD * k**(-1/5)``, 0 for one member). Unlike one Gaussian of the members'
+    mean and spread it keeps an ensemble's two modes apart: a push whose twins mostly hold at the cap
+    while a few tip over scores a log at the cap by the share of twins there."""
+    x = np.atleast_2d(np.asarray(sim, dtype=np.float64))
+    y = np.asarray(observed, dtype=np.float64).ravel()
+    if x.shape[1] != y.size:
+        raise ReplayError(f"members have {x.shape[1]} statistics, the log {y.size}")
+    k = x.shape[0]
+    if k > 1:
+        # The spread of the members' majority: the median absolute deviation (as a normal sd), so a
+        # minority mode (two twins that tipped) does not widen every member's kernel.
+        mad = 1.4826 * np.median(np.abs(x - np.median(x, axis=0)), axis=0)
+        h = 1.06 * mad * k ** (-0.2)
+    else:
+        h = np.zeros(y.size)
+    b2 = h**2 + floor_n**2
+    logs = -0.5 * (((y - x) ** 2) / b2 + np.log(2.0 * math.pi * b2)).sum(axis=1)
+    top = float(logs.max())
+    return top + math.log(float(np.exp(logs - top).mean()))
+
+
 def outcome_loglik(moved_sim: Sequence[bool], moved_log: bool | None) -> float:
     """Log-probability of the logged outcome under the members' (0 when the outcome is unknown)."""
     if moved_log is None or not moved_sim:
@@ -132,7 +159,7 @@ def _score(case: ReplayCase, run: MemberRun, params: ReplayParams, k: int, seed:
     same = np.array([m == case.log.moved for m in run.moved], dtype=bool)
     if case.log.moved is not None and np.count_nonzero(same) >= 2:
         sim = sim[same]
-    force = synthetic_loglik(sim, [peak_log, plateau_log], floor_n)
+    force = kde_loglik(sim, [peak_log, plateau_log], floor_n)
     outcome = outcome_loglik(run.moved, case.log.moved)
     summary = None
     if summarise:

@@ -29,7 +29,6 @@ from types import TracebackType
 from typing import Final
 
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from workbench.core.errors import StoreError
@@ -287,6 +286,8 @@ class RunWriter:
                         if by and column in data.column_names:
                             where = data.column_names.index(column)
                             step = pa.scalar(by, data.schema.field(column).type)
+                            import pyarrow.compute as pc  # 0.1 s on import: only a split run needs it
+
                             data = data.set_column(where, column, pc.add(data[column], step))
                     self.append(path.stem, data)
             except (OSError, pa.ArrowException) as err:
