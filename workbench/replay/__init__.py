@@ -21,7 +21,14 @@ The twin itself (scene, rock, :class:`~workbench.twin.PushTwin`) is :mod:`workbe
 never imports the simulator.
 """
 
-from workbench.replay.band import BAND_QUANTILES, EnsembleSummary, crps, ensemble_summary, median_member
+from workbench.replay.band import (
+    BAND_QUANTILES,
+    EnsembleSummary,
+    crps,
+    ensemble_summary,
+    median_member,
+    medoid_member,
+)
 from workbench.replay.calibrate import CalibrationResult, CalibrationStep, Evaluator, calibrate, mean_error
 from workbench.replay.command import (
     CommandSource,
@@ -128,6 +135,7 @@ __all__ = [
     "load_priors",
     "mean_error",
     "median_member",
+    "medoid_member",
     "member_rng",
     "moving_average",
     "params_hash",

@@ -177,7 +177,7 @@ def replay_ensemble(
     it cannot replay (as :func:`~workbench.replay.replay_case`).
 
     The outcome's single-twin fields (``comparison``, ``moved_sim``, ``displacement_m``) are the
-    median member's (:func:`~workbench.replay.band.median_member`), ``mass_kg`` and ``mu`` the
+    median member's (:func:`~workbench.replay.band.medoid_member`), ``mass_kg`` and ``mu`` the
     nominal ones; ``ensemble`` holds the distribution-level metrics and the band. Members whose rock
     does not settle or whose push cannot be compared are left out (``notes`` counts them); when none
     is left the outcome is the first member's failure."""

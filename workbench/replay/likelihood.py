@@ -118,9 +118,9 @@ def synthetic_loglik(sim: npt.ArrayLike, observed: npt.ArrayLike,
 def kde_loglik(sim: npt.ArrayLike, observed: npt.ArrayLike, floor_n: float = LIKELIHOOD_FLOOR_N) -> float:
     """Log-density of ``observed`` (d,) under the members ``sim`` (k, d) as a kernel density: one
     Gaussian per member, per statistic a bandwidth ``sqrt(h**2 + floor_n**2)`` with ``h`` Silverman's
-    rule on a robust spread (``1.06 * 1.4826 MAD * k**(-1/5)``, 0 for one member). Unlike one Gaussian of the members'
-    mean and spread it keeps an ensemble's two modes apart: a push whose twins mostly hold at the cap
-    while a few tip over scores a log at the cap by the share of twins there."""
+    rule on a robust spread (``1.06 * 1.4826 MAD * k**(-1/5)``, 0 for one member). Unlike one
+    Gaussian of the members' mean and spread it keeps an ensemble's two modes apart: a push whose
+    twins mostly hold at the cap while a few tip over scores a log at the cap by the share there."""
     x = np.atleast_2d(np.asarray(sim, dtype=np.float64))
     y = np.asarray(observed, dtype=np.float64).ravel()
     if x.shape[1] != y.size:
