@@ -88,7 +88,11 @@ def test_a_worker_killed_mid_run_loses_nothing_and_duplicates_nothing(
     assert committed_at_kill < n_runs
     assert [w.wait(timeout=10) for w in dask_processes.workers if w.pid == pid] == [-signal.SIGKILL]
     assert proc.returncode == 0, err
-    assert sum(line.startswith("ok ") for line in out.splitlines()) == n_runs, out
+    # Every bag stored once: "ok", or "exists" when the killed worker had committed the run before it
+    # died and the retried task found it (completing any derived rows it had not written).
+    stored = [line for line in out.splitlines() if line.startswith(("ok ", "exists "))]
+    assert len(stored) == n_runs, out
+    assert f"{n_runs} of {n_runs} input(s) stored" in out
     runs = Store.open(store).table("runs")
     assert runs.num_rows == n_runs == len(set(runs.column("run_id").to_pylist()))
     assert differences(snapshot(local_store), snapshot(store)) == []
