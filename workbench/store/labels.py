@@ -323,15 +323,24 @@ class LabelLog:
             raise StoreError(f"the label database {self.path} belongs to a store opened read-only")
         try:
             with closing(self._connect()) as con:
-                # The tables and the schema version appear in one transaction: a reader never sees
-                # the events table of a database whose version is not written yet.
+                if con.execute("SELECT 1 FROM sqlite_master WHERE name = 'events'").fetchone() is None:
+                    # The tables and the schema version appear in one transaction: a reader never
+                    # sees the events table of a database whose version is not written yet. (Only
+                    # when they are missing: the DDL inside every write held the lock longer and
+                    # starved the web page's writes under load.)
+                    con.execute("BEGIN IMMEDIATE")
+                    try:
+                        for statement in _DDL:
+                            con.execute(statement)
+                        con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
+                                    (str(LABELS_SCHEMA_VERSION),))
+                    except BaseException:
+                        con.execute("ROLLBACK")
+                        raise
+                    con.execute("COMMIT")
+                self._check_version(con)
                 con.execute("BEGIN IMMEDIATE")
                 try:
-                    for statement in _DDL:
-                        con.execute(statement)
-                    con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
-                                (str(LABELS_SCHEMA_VERSION),))
-                    self._check_version(con)
                     yield con
                 except BaseException:
                     con.execute("ROLLBACK")
