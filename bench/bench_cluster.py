@@ -12,10 +12,16 @@ alternating the contenders, each ``--repeat`` times:
   its ``tcp://`` address as a long-lived cluster would be), per task (cluster minus local), and the
   median of each bag's own ingest time (``IngestResult.seconds``, measured inside the task);
 * the dispatch round trip of an empty task (one at a time): LocalCluster against a process pool;
-* the store write rate: bytes committed per run and per second of task time.
+* the store write rate: bytes committed per run and per second of task time;
+* then, from :mod:`bench_startup` (skipped with ``--startup-mb 0``): the fixed start-up of
+  ``workbench ingest --no-features`` and the whole command's throughput over the ``mcap`` library's
+  raw iteration on the realistic bag (100k-point clouds at 10 Hz plus a 500 Hz wrench, ROS 2 MCAP,
+  ``--startup-mb`` MB, written into ``--keep`` or a temporary folder);
+* a summary of issue 18's numbers against their targets.
 
-Usage: ``python bench/bench_cluster.py [--bags 6] [--repeat 3] [--keep DIR]``. Medians are printed;
-the machine's load (``os.getloadavg``) is printed too, since it moves every number.
+Usage: ``python bench/bench_cluster.py [--bags 6] [--repeat 3] [--startup-mb 1200] [--keep DIR]``.
+Medians are printed; the machine's load (``os.getloadavg``) is printed too, since it moves every
+number.
 """
 
 from __future__ import annotations
@@ -100,7 +106,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--bags", type=int, default=6)
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--keep", type=Path, default=None, help="reuse/keep the campaign in this folder")
+    parser.add_argument("--startup-mb", type=float, default=1200.0,
+                        help="size of bench_startup's realistic bag (0: skip the start-up part)")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="reuse/keep the campaign and bags in this folder")
     args = parser.parse_args()
 
     from workbench.app.simulate import simulate
@@ -108,7 +117,7 @@ def main() -> None:
 
     work = Path(tempfile.mkdtemp(prefix="bench-cluster-"))
     try:
-        bags = args.keep or work / "bags"
+        bags = args.keep / "bags" if args.keep else work / "bags"
         simulate(args.bags, bags, "ros2-mcap", 3, SimConfig(), 2)
         files = [p for p in bags.iterdir() if p.name.startswith("sim_") and not p.name.endswith(".json")]
         mb = sum(_size(p) for p in files) / 1e6
@@ -166,6 +175,23 @@ def main() -> None:
         print(f"store write: {store_mb / n:.2f} MB per run; at --cluster local:2 "
               f"{store_mb / cluster_wall:.1f} MB/s into the store ({store_mb / (dask_task * n):.1f} MB per "
               "task-second)")
+        if args.startup_mb > 0:
+            import bench_startup
+
+            print(f"\nstart-up and raw-iteration ratio (bench_startup, {args.startup_mb:.0f} MB bag, "
+                  f"median of {max(args.repeat, 5)}; load average {os.getloadavg()[0]:.1f}):")
+            r = bench_startup.measure(args.keep / "startup" if args.keep else work / "startup",
+                                      args.startup_mb, max(args.repeat, 5))
+            bench_startup.show(r)
+            print("\nissue 18 summary (medians):")
+            for name, ws in walls.items():
+                print(f"  {name:18} {mb / statistics.median(ws):6.1f} MB/s")
+            print(f"  per-task overhead  {over * 1e3:+.0f} ms (warm cluster minus process pool), empty-task "
+                  f"round trip {dask_rt * 1e3:.1f} ms vs {pool_rt * 1e3:.2f} ms")
+            print(f"  fixed start-up     {r['fixed_startup_s']:.3f} s of `ingest --no-features` "
+                  "(target <= 0.4)")
+            print(f"  whole command      {r['ingest_command_over_mcap_iterate']:.2f} of mcap raw iteration "
+                  "(target >= 0.6)")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -14,7 +14,8 @@ Prints, in one run (medians of ``--repeat`` rounds, the contenders alternating w
   message of the same file (``make_reader(...).iter_messages()``), as MB/s and their ratio
   (target >= 0.6). Both read from the page cache (one raw read first).
 
-Each command is a fresh subprocess (``python -m workbench``); the CPU seconds (user + sys) of the
+The package's modules are byte-compiled first, as ``scripts/setup.sh`` leaves them. Each command is a
+fresh subprocess (``python -m workbench``); the CPU seconds (user + sys) of the
 small commands are printed next to their wall times, as they are steadier on a loaded machine.
 
 Usage: ``python bench/bench_startup.py [--mb 600] [--repeat 5] [--keep DIR]``.
@@ -34,6 +35,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_ingest import CLOUD_HZ, N_POINTS, mcap_iterate, raw_read, write_bag
@@ -83,19 +85,21 @@ def import_seconds(bag: Path, store: Path) -> tuple[float, list[tuple[str, float
     return sum(s for _, s in top), sorted(top, key=lambda x: -x[1])[:5]
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mb", type=float, default=600.0, help="size of the realistic bag in MB")
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--keep", type=Path, default=None, help="folder to keep the bags in")
-    args = ap.parse_args()
-    work = args.keep or Path(tempfile.mkdtemp(prefix="wb-bench-startup-"))
+def measure(work: Path, mb: float, repeat: int) -> dict[str, object]:
+    """Every number of this bench, the bags written into (or reused from) ``work``; see :func:`show`."""
+    import compileall
+
+    import workbench
+
+    # as scripts/setup.sh leaves it: where PYTHONDONTWRITEBYTECODE is set, a module edited since would
+    # otherwise be compiled from source in every process (~0.1 s of start-up for a few dozen modules)
+    compileall.compile_dir(str(Path(workbench.__file__).parent), quiet=1)
     work.mkdir(parents=True, exist_ok=True)
-    one, big = work / "one-frame.mcap", work / f"realistic-{args.mb:.0f}.mcap"
+    one, big = work / "one-frame.mcap", work / f"realistic-{mb:.0f}.mcap"
     if not one.exists():
         write_bag(one, N_POINTS * 16 / 1e6)  # one cloud, 1e9 / CLOUD_HZ ns of wrench
     if not big.exists():
-        counts = write_bag(big, args.mb)
+        counts = write_bag(big, mb)
         print(f"wrote {big} ({big.stat().st_size / 1e6:.0f} MB): {counts}")
     size_mb = big.stat().st_size / 1e6
     store, warm_a, warm_b = work / "store", work / "warm-a", work / "warm-b"
@@ -111,7 +115,7 @@ def main() -> None:
     warm: list[float] = []
     raw_read(big)
     its = []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         rows["pass"].append(_timed([sys.executable, "-c", "pass"])[:2])
         rows["help"].append(_timed(_workbench("--help"))[:2])
         rows["one"].append(_timed(_workbench("ingest", str(one), "--store", str(store), "--no-features"),
@@ -127,7 +131,8 @@ def main() -> None:
     warm_s, it_s = statistics.median(warm), statistics.median(its)
     imports_s, top = import_seconds(one, store)
     startup = med["one"][0] - warm_s
-    result = {
+    return {
+        "repeat": repeat, "top_imports": top,
         "python_pass_s": round(med["pass"][0], 3), "python_pass_cpu_s": round(med["pass"][1], 3),
         "help_s": round(med["help"][0], 3), "help_cpu_s": round(med["help"][1], 3),
         "one_frame_ingest_s": round(med["one"][0], 3), "one_frame_ingest_cpu_s": round(med["one"][1], 3),
@@ -139,20 +144,35 @@ def main() -> None:
         "ingest_command_mb_s": round(size_mb / med["big"][0]),
         "ingest_command_over_mcap_iterate": round(it_s / med["big"][0], 3),
     }
-    print(f"medians of {args.repeat}; wall s (CPU s)")
-    print(f"python -c pass           {med['pass'][0]:6.3f} ({med['pass'][1]:.3f})")
-    print(f"workbench --help         {med['help'][0]:6.3f} ({med['help'][1]:.3f})   "
-          f"over python {med['help'][0] / med['pass'][0]:.1f}x")
-    print(f"one-frame ingest         {med['one'][0]:6.3f} ({med['one'][1]:.3f})   in-process work "
-          f"{warm_s:.3f}   fixed start-up {startup:.3f} (target <= 0.4)")
-    print(f"  -X importtime          {imports_s:6.3f}   largest: "
-          + ", ".join(f"{name} {s:.3f}" for name, s in top))
-    print(f"realistic bag            {size_mb:6.0f} MB ({CLOUD_HZ} Hz clouds of {N_POINTS} points, "
+
+
+def show(r: dict[str, Any]) -> None:
+    """Print what :func:`measure` found, then the numbers as one JSON line."""
+    print(f"medians of {r['repeat']}; wall s (CPU s)")
+    print(f"python -c pass           {r['python_pass_s']:6.3f} ({r['python_pass_cpu_s']:.3f})")
+    print(f"workbench --help         {r['help_s']:6.3f} ({r['help_cpu_s']:.3f})   "
+          f"over python {r['help_s'] / r['python_pass_s']:.1f}x")
+    print(f"one-frame ingest         {r['one_frame_ingest_s']:6.3f} ({r['one_frame_ingest_cpu_s']:.3f})   "
+          f"in-process work {r['one_frame_in_process_s']:.3f}   fixed start-up {r['fixed_startup_s']:.3f} "
+          "(target <= 0.4)")
+    print(f"  -X importtime          {r['one_frame_imports_s']:6.3f}   largest: "
+          + ", ".join(f"{name} {s:.3f}" for name, s in r["top_imports"]))
+    print(f"realistic bag            {r['bag_mb']:6.0f} MB ({CLOUD_HZ} Hz clouds of {N_POINTS} points, "
           "500 Hz wrench)")
-    print(f"mcap raw iteration       {result['mcap_iterate_mb_s']:>6} MB/s")
-    print(f"ingest --no-features     {result['ingest_command_mb_s']:>6} MB/s   ratio to mcap iteration "
-          f"{result['ingest_command_over_mcap_iterate']:.2f} (target >= 0.6)")
-    print(json.dumps(result))
+    print(f"mcap raw iteration       {r['mcap_iterate_mb_s']:>6} MB/s")
+    print(f"ingest --no-features     {r['ingest_command_mb_s']:>6} MB/s   ratio to mcap iteration "
+          f"{r['ingest_command_over_mcap_iterate']:.2f} (target >= 0.6)")
+    print(json.dumps({k: v for k, v in r.items() if k not in ("repeat", "top_imports")}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--mb", type=float, default=600.0, help="size of the realistic bag in MB")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--keep", type=Path, default=None, help="folder to keep the bags in")
+    args = ap.parse_args()
+    work = args.keep or Path(tempfile.mkdtemp(prefix="wb-bench-startup-"))
+    show(measure(work, args.mb, args.repeat))
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
 

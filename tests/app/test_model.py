@@ -11,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
-from typer.testing import CliRunner
+
+from workbench.cli.cmdline import Group
+from workbench.cli.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "analysis"))
 
@@ -195,8 +196,8 @@ def test_configs_load_from_one_toml_file(tmp_path: Path) -> None:
     assert setup.model.features == ("volume_m3", "theta_rad")
 
 
-def _cli() -> typer.Typer:
-    app = typer.Typer()
+def _cli() -> Group:
+    app = Group()
     register(app)
     return app
 

@@ -8,8 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import typer
-from typer.testing import CliRunner
 
 import workbench.app.replay as app_replay
 from workbench.app.config import IngestConfig
@@ -27,6 +25,8 @@ from workbench.app.replay import (
 )
 from workbench.app.simulate import simulate
 from workbench.cli.cmd_replay import register
+from workbench.cli.cmdline import Group
+from workbench.cli.testing import CliRunner
 from workbench.core import ConfigError
 from workbench.replay import CalibrationResult, CalibrationStep, ReplayParams
 from workbench.sim import SimConfig
@@ -85,7 +85,7 @@ def test_a_run_without_a_target_gets_a_health_record_and_others_still_replay(cam
 @pytest.mark.slow
 def test_the_command_prints_one_json_object_per_run(campaign: Path) -> None:
     ids = Store.open(campaign).run_ids()[:2]
-    app = typer.Typer()
+    app = Group()
     register(app)
     app.command("noop")(lambda: None)  # a second command keeps 'replay' a subcommand
     res = CliRunner().invoke(app, ["replay", *ids, "--store", str(campaign), "--truth", "--json"],
@@ -155,7 +155,7 @@ def test_the_command_passes_the_ensemble_on(monkeypatch: pytest.MonkeyPatch) -> 
         return ReplayResult(())
 
     monkeypatch.setattr(app_replay, "run_replay", run)
-    app = typer.Typer()
+    app = Group()
     register(app)
     app.command("noop")(lambda: None)
     res = CliRunner().invoke(app, ["replay", "r1", "--truth", "--ensemble", "16", "--seed", "5", "--jobs",
@@ -185,7 +185,7 @@ def test_the_command_prints_a_calibration(tmp_path: Path, monkeypatch: pytest.Mo
         return ReplayResult(calibration=_calibration(tmp_path))
 
     monkeypatch.setattr(app_replay, "run_replay", run)
-    app = typer.Typer()
+    app = Group()
     register(app)
     app.command("noop")(lambda: None)
     res = CliRunner().invoke(app, ["replay", "r1", "r2", "--calibrate", "--param", "physics.mu_static",
@@ -210,7 +210,7 @@ def test_the_command_prints_a_calibration(tmp_path: Path, monkeypatch: pytest.Mo
 
 def test_the_command_leaves_errors_to_the_one_boundary(tmp_path: Path) -> None:
     # no error handling of its own: the error (and its exit code) reaches workbench.cli.main's boundary
-    app = typer.Typer()
+    app = Group()
     register(app)
     app.command("noop")(lambda: None)
     res = CliRunner().invoke(app, ["replay", "run0", "--store", str(tmp_path), "--params",
@@ -287,7 +287,7 @@ def test_the_command_prints_a_posterior(tmp_path: Path, monkeypatch: pytest.Monk
         return ReplayResult(likelihood=rep)
 
     monkeypatch.setattr(app_replay, "run_replay", run_replay)
-    app = typer.Typer()
+    app = Group()
     register(app)
     app.command("noop")(lambda: None)
     flags = ["--calibrate", "--ensemble", "8", *(["--json"] if json_out else [])]

@@ -1,10 +1,11 @@
 """Help cannot drift from the code (issue 14).
 
-Every command's help is walked. Each default it shows, typer's ``[default: X]`` as well as the words
-``(default X)``, ``(default: X)`` and ``X (default)``, must be listed in :func:`expected_defaults`,
-which takes the value from where the default really lives (the config dataclass, the use case's
-signature); the few defaults that live only in the command line are listed as such. The choices an
-option offers, as ``<a|b>`` or named in its help, are the real ones.
+Every command's help is walked. Each default it shows, the ``[default: X]`` of
+:mod:`workbench.cli.cmdline` as well as the words ``(default X)``, ``(default: X)`` and
+``X (default)``, must be listed in :func:`expected_defaults`, which takes the value from where the
+default really lives (the config dataclass, the use case's signature); the few defaults that live only
+in the command line are listed as such. The choices an option offers, as ``<a|b>`` or named in its
+help, are the real ones.
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import typer
 
 from workbench.cli import app
+from workbench.cli.cmdline import Command, Group
 
 # "(default 0.3)", "(default: login name)", "[env var: X; default: Y]", "(repeatable; default: every run)"
 _DEFAULT_WORDS = re.compile(r"(?:[(\[]|; )default:? ([^;\])]+)")
@@ -28,36 +29,41 @@ _MARKED_DEFAULT = re.compile(r"([\w./<>-]+) \(default\)")
 _CHOICES = re.compile(r"<([^<>]*\|[^<>]*)>")
 
 
-def _walk(cmd: Any, ctx: Any, path: str) -> Iterator[tuple[str, Any, Any]]:
-    for name, sub in sorted(cmd.commands.items()):
+def _walk(group: Group, path: str) -> Iterator[tuple[str, Command]]:
+    for name, sub in sorted(group.commands.items()):
         sub_path = f"{path} {name}".strip()
-        sub_ctx = sub.context_class(sub, info_name=name, parent=ctx)
-        if hasattr(sub, "commands"):
-            yield from _walk(sub, sub_ctx, sub_path)
+        if isinstance(sub, Group):
+            yield from _walk(sub, sub_path)
         else:
-            yield sub_path, sub, sub_ctx
+            yield sub_path, sub
 
 
-def commands() -> list[tuple[str, Any, Any]]:
-    """(command path, command, its context) for every command of ``workbench``, groups expanded."""
-    root = typer.main.get_command(app)
-    return list(_walk(root, root.context_class(root, info_name="workbench"), ""))
+def commands() -> list[tuple[str, Command]]:
+    """(command path, command) for every command of ``workbench``, groups expanded."""
+    return list(_walk(app, ""))
 
 
 def help_texts() -> dict[tuple[str, str], tuple[str, str]]:
     """(command, option or argument; "" for the command's own text) -> (what it is shown as, its help)."""
     out: dict[tuple[str, str], tuple[str, str]] = {}
-    for path, cmd, ctx in commands():
-        out[(path, "")] = (path, " ".join((cmd.help or "").split()))
+    for path, cmd in commands():
+        out[(path, "")] = (path, " ".join(cmd.help.split()))
         for param in cmd.params:
-            record = param.get_help_record(ctx)
-            if record is not None:
-                out[(path, param.opts[0])] = (record[0], " ".join(record[1].split()))
+            out[(path, param.key)] = (param.shown(), param.help_text())
     return out
 
 
+def test_the_help_a_user_sees_is_the_help_these_tests_read() -> None:
+    """What ``--help`` prints carries each parameter's text, default and choices as read above."""
+    for path, cmd in commands():
+        shown = " ".join(cmd.parser(f"workbench {path}").format_help().split())
+        for param in cmd.params:
+            assert " ".join(param.help_text().split()) in shown, (path, param.key)
+            assert param.key in shown if param.is_flag else param.shown() in shown, (path, param.key)
+
+
 def shown_defaults() -> dict[tuple[str, str], list[str]]:
-    """(command, option) -> every default its help shows, in words or typer's brackets."""
+    """(command, option) -> every default its help shows, in words or in brackets."""
     out: dict[tuple[str, str], list[str]] = {}
     for key, (_shown, text) in help_texts().items():
         found = [d.strip() for d in _DEFAULT_WORDS.findall(text)] + _MARKED_DEFAULT.findall(text)
@@ -164,7 +170,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
 
 
 def test_every_default_the_help_shows_is_the_real_one() -> None:
-    paths = [p for p, _c, _x in commands()]
+    paths = [p for p, _c in commands()]
     expected = {k: sorted(str(v) for v in vs) for k, vs in expected_defaults(paths).items()}
     shown = shown_defaults()
     unlisted = sorted(set(shown) - set(expected))

@@ -22,7 +22,9 @@ NOT_IMPORTED = (
     "pyarrow.compute",  # 0.1-0.3 s on import
     "yaml",  # rosbag2 metadata.yaml only
     "rosbags.typesys.stores.ros2_humble",  # the bag's own definitions suffice (300 classes otherwise)
-)  # pydantic is not listed: typer (0.29) validates every non-flag parameter with it
+    "typer", "click", "pydantic",  # the command line is argparse (cli.cmdline)
+    "rich",  # only a progress display on a terminal
+)
 
 _RUN = """
 import atexit, json, sys

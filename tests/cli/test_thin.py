@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import typer
 
 import workbench.cli
 from workbench.cli import app
@@ -25,14 +24,14 @@ def _modules() -> list[pytest.ParameterSet]:
 
 
 def _is_command(node: ast.expr) -> bool:
-    """``app.command`` or ``app.command(...)`` (any Typer object's ``command``)."""
+    """``app.command`` or ``app.command(...)`` (any command group's ``command``)."""
     if isinstance(node, ast.Call):
         node = node.func
     return isinstance(node, ast.Attribute) and node.attr == "command"
 
 
 def command_functions(tree: ast.Module) -> list[ast.FunctionDef]:
-    """Functions decorated with ``@<typer>.command(...)`` or registered as ``<typer>.command(...)(f)``."""
+    """Functions decorated with ``@<group>.command(...)`` or registered as ``<group>.command(...)(f)``."""
     functions = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     names = {f.name for f in functions.values() if any(_is_command(d) for d in f.decorator_list)}
     for node in ast.walk(tree):
@@ -50,10 +49,10 @@ def test_the_ast_finds_every_command_the_cli_registers() -> None:
         subs = getattr(cmd, "commands", None)
         if subs is not None:
             return set().union(*(callbacks(s) for s in subs.values()))
-        func = inspect.unwrap(cmd.callback)
+        func = inspect.unwrap(cmd.func)
         return {(Path(inspect.getfile(func)).name, func.__name__)}
 
-    registered = callbacks(typer.main.get_command(app))
+    registered = callbacks(app)
     found = {(p.name, f.name) for p in CLI.glob("*.py") for f in command_functions(_tree(p))}
     assert len(registered) > 25
     assert registered == found

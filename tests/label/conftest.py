@@ -77,8 +77,8 @@ def cli(capsys: pytest.CaptureFixture[str]) -> Callable[..., CliResult]:
     from workbench.cli.cmd_label import label_app
     from workbench.cli.main import app, main
 
-    if not any(g.name == "label" for g in app.registered_groups):
-        app.add_typer(label_app, name="label")
+    if "label" not in app.commands:
+        app.add_group(label_app, name="label")
 
     def run(*args: str) -> CliResult:
         capsys.readouterr()

@@ -15,7 +15,7 @@ from workbench.store import Store
 
 Cli = Callable[..., Any]  # the cli fixture of conftest.py
 APP = ("from workbench.cli.main import app, main\nfrom workbench.cli.cmd_label import label_app\n"
-       "app.add_typer(label_app, name='label')\nmain()\n")
+       "app.add_group(label_app, name='label')\nmain()\n")
 
 
 def run_ids(store_root: Path) -> dict[str, str]:

@@ -8,8 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-import typer
-
+from workbench.cli.cmdline import Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, EXIT_FAILURE, EXIT_OK, StoreOpt, echo_err
 
 __all__ = ["register"]
@@ -17,29 +16,29 @@ __all__ = ["register"]
 
 def check(
     store: StoreOpt = DEFAULT_STORE,
-    repair: Annotated[bool, typer.Option("--repair", help="Recompute damaged runs from their source bags and "
-                                                          "damaged features and push events from their "
-                                                          "recorded configs.")] = False,
-    deep: Annotated[bool, typer.Option("--deep", help="Read every table completely, not only its footer.")]
+    repair: Annotated[bool, Option("--repair", help="Recompute damaged runs from their source bags and "
+                                                    "damaged features and push events from their "
+                                                    "recorded configs.")] = False,
+    deep: Annotated[bool, Option("--deep", help="Read every table completely, not only its footer.")]
     = False,
 ) -> int:
     """Verify every run's table files and row counts against its manifest, and the label database."""
     from workbench.app.check import check_store
 
     report = check_store(store, repair=repair, deep=deep,
-                         on_repair=lambda r: typer.echo(f"{'repaired' if r.done else 'NOT REPAIRED':12} "
-                                                        f"{r.unit}: {r.message}"))
+                         on_repair=lambda r: echo(f"{'repaired' if r.done else 'NOT REPAIRED':12} "
+                                                  f"{r.unit}: {r.message}"))
     before = report.before
     for problem in before.problems:
         echo_err(f"problem: {problem}")
     state = "whole" if report.ok else f"{len(report.after.problems)} problem(s) remain"
-    typer.echo(f"checked {before.n_units} unit(s), {before.n_files} table file(s) in {store}: "
-               f"{len(before.problems)} problem(s) found; {state}")
+    echo(f"checked {before.n_units} unit(s), {before.n_files} table file(s) in {store}: "
+         f"{len(before.problems)} problem(s) found; {state}")
     if not report.ok and not repair:
-        typer.echo(f"repair with: workbench check --repair --store {store}")
+        echo(f"repair with: workbench check --repair --store {store}")
     return EXIT_OK if report.ok else EXIT_FAILURE
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``check`` to ``app``."""
     app.command("check")(check)

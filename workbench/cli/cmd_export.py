@@ -10,8 +10,7 @@ import enum
 from pathlib import Path
 from typing import Annotated
 
-import typer
-
+from workbench.cli.cmdline import Argument, Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, StoreOpt, echo_err
 from workbench.cli.skipped import echo_skipped, skipped_status
 
@@ -25,14 +24,14 @@ class ViewerFormat(enum.StrEnum):
     rrd = "rrd"
 
 
-RunsArg = Annotated[list[str], typer.Argument(help=(
+RunsArg = Annotated[list[str], Argument(help=(
     "Runs to export, each a run id, a unique id prefix, the bag name (with or without the suffix) or the "
     "bag's path."))]
-OutOpt = Annotated[Path, typer.Option("--out", help="Folder for the files (one per run, named after its bag) "
-                                                   "and the Foxglove layout.")]
-FullOpt = Annotated[bool, typer.Option("--full", help=(
+OutOpt = Annotated[Path, Option("--out", help="Folder for the files (one per run, named after its bag) "
+                                             "and the Foxglove layout.")]
+FullOpt = Annotated[bool, Option("--full", help=(
     "Read the clouds again from the bags at full resolution (default: the store's viewing copy)."))]
-FormatOpt = Annotated[ViewerFormat, typer.Option("--format", help=(
+FormatOpt = Annotated[ViewerFormat, Option("--format", help=(
     "mcap (Foxglove's well-known schemas) or rrd (a Rerun recording; needs the 'rerun' extra)."))]
 
 
@@ -43,17 +42,17 @@ def export_mcap(runs: RunsArg, out: OutOpt, store: StoreOpt = DEFAULT_STORE, ful
     from workbench.app.export import ExportSetup, export_runs
 
     setup = ExportSetup(runs=tuple(runs), out=out, fmt=fmt.value, full=full)
-    res = export_runs(store, setup, on_run=lambda r: typer.echo(
+    res = export_runs(store, setup, on_run=lambda r: echo(
         f"wrote {r.path}  frames={r.n_frames} points={r.n_points} force={r.n_force}"))
     for item in res.exported:
         for note in item.notes:
             echo_err(f"note: {item.name}: {note}")
     if res.layout is not None:
-        typer.echo(f"wrote {res.layout} (Foxglove: Layouts -> Import from file)")
+        echo(f"wrote {res.layout} (Foxglove: Layouts -> Import from file)")
     echo_skipped(res.skipped)
     return skipped_status(res.skipped, len(res.exported))
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``export-mcap`` to ``app``."""
     app.command("export-mcap")(export_mcap)

@@ -14,8 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import typer
-
+from workbench.cli.cmdline import Argument, Group, Option
 from workbench.cli.common import EXIT_OK, echo_err, exit_status
 
 if TYPE_CHECKING:
@@ -35,13 +34,13 @@ def _quiet_stdout() -> None:
 
 
 def cat(
-    bag: Annotated[Path, typer.Argument(help="A bag file, rosbag2 folder or MCAP file.")],
-    topics: Annotated[list[str] | None, typer.Option("--topic", help="Topic to print (repeatable; "
-                                                     "none: every topic).")] = None,
-    limit: Annotated[int | None, typer.Option("--limit", min=0, help="Print at most N messages in all.")]
+    bag: Annotated[Path, Argument(help="A bag file, rosbag2 folder or MCAP file.")],
+    topics: Annotated[list[str] | None, Option("--topic", help="Topic to print (repeatable; "
+                                               "none: every topic).")] = None,
+    limit: Annotated[int | None, Option("--limit", min=0, help="Print at most N messages in all.")]
     = None,
-    full: Annotated[bool, typer.Option("--full", help="Print byte arrays and long arrays in full (else "
-                                                      "a length and their first values).")] = False,
+    full: Annotated[bool, Option("--full", help="Print byte arrays and long arrays in full (else "
+                                                "a length and their first values).")] = False,
 ) -> int:
     """Print a bag's messages, decoded, as JSON lines in log-time order (like `mcap cat --json`)."""
     from workbench.app.cat import cat_bag
@@ -56,6 +55,6 @@ def cat(
     return exit_status(result.outcome)
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``cat`` to ``app``."""
     app.command("cat")(cat)

@@ -2,7 +2,7 @@
 
 Runs are named by id, id prefix, bag name or path (the store's resolver). Errors become one line
 through the CLI's boundary (bad values list the allowed ones; exit status 2). Registered in
-:mod:`workbench.cli.main` with ``app.add_typer(label_app, name="label")``.
+:mod:`workbench.cli.main` with ``app.add_group(label_app, name="label")``.
 """
 
 from __future__ import annotations
@@ -12,8 +12,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import typer
-
+from workbench.cli.cmdline import Argument, Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, EXIT_OK, StoreOpt, echo_err, format_table
 
 if TYPE_CHECKING:
@@ -21,23 +20,20 @@ if TYPE_CHECKING:
 
 __all__ = ["label_app"]
 
-label_app = typer.Typer(
+label_app = Group(
     name="label",
     help="Label runs by hand (terrain, rock, outcome, valid, push window, note), with history and undo.",
     no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
 )
 
-RunArg = Annotated[str, typer.Argument(help="Run id, a unique prefix of it, the bag name (with or without "
-                                            "the suffix) or the bag's path.")]
-ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML config; its [labels] section extends "
-                                                                 "the vocabulary.")]
-AuthorOpt = Annotated[str | None, typer.Option("--author", envvar="WORKBENCH_AUTHOR",
-                                               help="Who the change is recorded for (default: login name).")]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON.")]
-DryRunOpt = Annotated[bool, typer.Option("--dry-run", help="Show what would change; write nothing.")]
+RunArg = Annotated[str, Argument(help="Run id, a unique prefix of it, the bag name (with or without "
+                                      "the suffix) or the bag's path.")]
+ConfigOpt = Annotated[Path | None, Option("--config", help="TOML config; its [labels] section extends "
+                                                           "the vocabulary.")]
+AuthorOpt = Annotated[str | None, Option("--author", envvar="WORKBENCH_AUTHOR",
+                                         help="Who the change is recorded for (default: login name).")]
+JsonOpt = Annotated[bool, Option("--json", help="Print JSON.")]
+DryRunOpt = Annotated[bool, Option("--dry-run", help="Show what would change; write nothing.")]
 
 _LIST_COLUMNS = ("run_id", "name", "health", "terrain", "rock", "outcome", "valid", "window_start_s",
                  "window_end_s", "note")
@@ -70,28 +66,28 @@ def _plural(n: int, word: str) -> str:
 
 def _print_report(report: ChangeReport) -> None:
     for p in report.planned:
-        typer.echo(f"  {p.name:32}  {p.field:8} {_show(p.old)} -> {_show(p.new)}")
+        echo(f"  {p.name:32}  {p.field:8} {_show(p.old)} -> {_show(p.new)}")
     n = len(report.planned)
     if n == 0:
-        typer.echo("no change")
+        echo("no change")
         return
     verb = "would change" if report.dry_run else "changed"
-    typer.echo(f"{verb} {_plural(n, 'label')} of {_plural(report.n_runs, 'run')}")
+    echo(f"{verb} {_plural(n, 'label')} of {_plural(report.n_runs, 'run')}")
 
 
 @label_app.command("set")
 def set_(
     run: RunArg,
-    terrain: Annotated[str | None, typer.Option("--terrain", help="flat, uphill, downhill, ...")] = None,
-    rock: Annotated[str | None, typer.Option("--rock", help="Rock id.")] = None,
-    outcome: Annotated[str | None, typer.Option("--outcome", help="moved, not_moved, unclear, ...")] = None,
-    valid: Annotated[bool | None, typer.Option("--valid/--invalid",
-                                               help="Keep or exclude the run from fitting.")] = None,
-    window: Annotated[tuple[str, str] | None, typer.Option(
+    terrain: Annotated[str | None, Option("--terrain", help="flat, uphill, downhill, ...")] = None,
+    rock: Annotated[str | None, Option("--rock", help="Rock id.")] = None,
+    outcome: Annotated[str | None, Option("--outcome", help="moved, not_moved, unclear, ...")] = None,
+    valid: Annotated[bool | None, Option("--valid/--invalid",
+                                         help="Keep or exclude the run from fitting.")] = None,
+    window: Annotated[tuple[str, str] | None, Option(
         "--window", help="Push window START END: seconds since the run's start, or integer ns with an 'ns' "
                          "suffix.")] = None,
-    note: Annotated[str | None, typer.Option("--note", help="Free-text note.")] = None,
-    clear: Annotated[list[str] | None, typer.Option("--clear", help="Unset a field (repeatable).")] = None,
+    note: Annotated[str | None, Option("--note", help="Free-text note.")] = None,
+    clear: Annotated[list[str] | None, Option("--clear", help="Unset a field (repeatable).")] = None,
     dry_run: DryRunOpt = False,
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
@@ -115,20 +111,20 @@ def show(run: RunArg, store: StoreOpt = DEFAULT_STORE, json_out: JsonOpt = False
 
     label = show_label(store, run)
     if json_out:
-        typer.echo(json.dumps(label, indent=1))
+        echo(json.dumps(label, indent=1))
         return EXIT_OK
     width = max(len(k) for k in label)
     for key, value in label.items():
-        typer.echo(f"{key:{width}}  {'' if value is None else _show(value)}")
+        echo(f"{key:{width}}  {'' if value is None else _show(value)}")
     return EXIT_OK
 
 
 @label_app.command("list")
 def list_(
-    unlabelled: Annotated[bool, typer.Option("--unlabelled",
-                                             help="Only runs missing terrain, rock or outcome.")] = False,
-    where: Annotated[str | None, typer.Option("--where", help="SQL condition over the listed columns, e.g. "
-                                                              "\"terrain = 'flat' AND NOT valid\".")] = None,
+    unlabelled: Annotated[bool, Option("--unlabelled",
+                                       help="Only runs missing terrain, rock or outcome.")] = False,
+    where: Annotated[str | None, Option("--where", help="SQL condition over the listed columns, e.g. "
+                                                        "\"terrain = 'flat' AND NOT valid\".")] = None,
     store: StoreOpt = DEFAULT_STORE,
     json_out: JsonOpt = False,
 ) -> int:
@@ -137,17 +133,17 @@ def list_(
 
     table = list_labels(store, unlabelled=unlabelled, where=where)
     if json_out:
-        typer.echo(format_table(table, "json"))
+        echo(format_table(table, "json"))
         return EXIT_OK
-    typer.echo(format_table(table.select(list(_LIST_COLUMNS)), "table"))
+    echo(format_table(table.select(list(_LIST_COLUMNS)), "table"))
     done = sum(bool(v) for v in table.column("labelled").to_pylist())
-    typer.echo(f"{done} of {table.num_rows} listed run(s) labelled")
+    echo(f"{done} of {table.num_rows} listed run(s) labelled")
     return EXIT_OK
 
 
 @label_app.command()
 def history(
-    run: Annotated[str | None, typer.Argument(help="Run id, prefix or file name (default: all runs).")]
+    run: Annotated[str | None, Argument(help="Run id, prefix or file name (default: all runs).")]
     = None,
     store: StoreOpt = DEFAULT_STORE,
     json_out: JsonOpt = False,
@@ -157,13 +153,13 @@ def history(
 
     events = label_history(store, run)
     if json_out:
-        typer.echo(json.dumps(events, indent=1))
+        echo(json.dumps(events, indent=1))
         return EXIT_OK
     for e in events:
         undo = f"  (undo of #{e['undoes']})" if e["undoes"] is not None else ""
-        typer.echo(f"#{e['id']:<5} {e['at']}  {e['author']:12}  {e['name'] or e['run_id']}  {e['field']}: "
-                   f"{_show(e['previous'])} -> {_show(e['value'])}{undo}")
-    typer.echo(f"({_plural(len(events), 'event')})")
+        echo(f"#{e['id']:<5} {e['at']}  {e['author']:12}  {e['name'] or e['run_id']}  {e['field']}: "
+             f"{_show(e['previous'])} -> {_show(e['value'])}{undo}")
+    echo(f"({_plural(len(events), 'event')})")
     return EXIT_OK
 
 
@@ -174,14 +170,14 @@ def undo(run: RunArg, store: StoreOpt = DEFAULT_STORE, author: AuthorOpt = None)
 
     report = undo_label(store, run, author=_author(author))
     for p in report.planned:
-        typer.echo(f"  {p.name:32}  {p.field:8} {_show(p.old)} -> {_show(p.new)}")
-    typer.echo(f"undid {_plural(len(report.planned), 'change')}")
+        echo(f"  {p.name:32}  {p.field:8} {_show(p.old)} -> {_show(p.new)}")
+    echo(f"undid {_plural(len(report.planned), 'change')}")
     return EXIT_OK
 
 
 @label_app.command("import")
 def import_(
-    file: Annotated[Path, typer.Argument(help="CSV with run_id (or run) and label columns.")],
+    file: Annotated[Path, Argument(help="CSV with run_id (or run) and label columns.")],
     dry_run: DryRunOpt = False,
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
@@ -196,10 +192,10 @@ def import_(
 
 @label_app.command()
 def export(
-    out: Annotated[Path | None, typer.Option(
+    out: Annotated[Path | None, Option(
         "--out", help="Output file, in the format its suffix names (.csv or .json) (default: standard "
         "output).")] = None,
-    fmt: Annotated[ExportFormat | None, typer.Option(
+    fmt: Annotated[ExportFormat | None, Option(
         "--format", help="csv or json, whatever the suffix of --out (default: from the suffix of --out; "
         "csv on standard output).")] = None,
     store: StoreOpt = DEFAULT_STORE,
@@ -209,7 +205,7 @@ def export(
     from workbench.core import format_for
 
     if out is None:
-        typer.echo(export_labels(store, fmt.value if fmt else "csv")[0], nl=False)
+        echo(export_labels(store, fmt.value if fmt else "csv")[0], nl=False)
         return EXIT_OK
     kind = format_for(out, fmt.value if fmt else None, formats=("csv", "json"))
     n = export_labels_to(store, out, "json" if kind == "json" else "csv")
@@ -219,8 +215,8 @@ def export(
 
 @label_app.command("from-names")
 def from_names(
-    pattern: Annotated[str, typer.Option("--pattern", help="Name pattern, e.g. '{terrain}_{rock}_run{n}'.")],
-    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace fields that are set already.")]
+    pattern: Annotated[str, Option("--pattern", help="Name pattern, e.g. '{terrain}_{rock}_run{n}'.")],
+    overwrite: Annotated[bool, Option("--overwrite", help="Replace fields that are set already.")]
     = False,
     dry_run: DryRunOpt = False,
     store: StoreOpt = DEFAULT_STORE,
@@ -233,19 +229,19 @@ def from_names(
     res = labels_from_names(store, pattern, author=_author(author), config=config, dry_run=dry_run,
                             overwrite=overwrite)
     _print_report(res.report)
-    typer.echo(f"{res.matched} run name(s) matched the pattern, {len(res.unmatched)} did not"
-               + (f": {', '.join(res.unmatched[:5])}" + (" ..." if len(res.unmatched) > 5 else "")
+    echo(f"{res.matched} run name(s) matched the pattern, {len(res.unmatched)} did not"
+         + (f": {', '.join(res.unmatched[:5])}" + (" ..." if len(res.unmatched) > 5 else "")
                   if res.unmatched else ""))
     return EXIT_OK
 
 
 @label_app.command()
 def serve(
-    port: Annotated[int, typer.Option("--port", help="TCP port (0: a free one).")] = 8765,
-    host: Annotated[str, typer.Option("--host", help="Address to bind (default: this machine only).")]
+    port: Annotated[int, Option("--port", help="TCP port (0: a free one).")] = 8765,
+    host: Annotated[str, Option("--host", help="Address to bind (default: this machine only).")]
     = "127.0.0.1",
-    allow_remote: Annotated[bool, typer.Option("--allow-remote", help="Allow a --host other machines can "
-                                                                      "reach (the page has no login).")]
+    allow_remote: Annotated[bool, Option("--allow-remote", help="Allow a --host other machines can "
+                                                                "reach (the page has no login).")]
     = False,
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
@@ -255,7 +251,7 @@ def serve(
     from workbench.app.label import serve_labels
 
     def ready(url: str) -> None:
-        typer.echo(f"Labelling page for {store}: {url}  (Ctrl-C to stop)")
+        echo(f"Labelling page for {store}: {url}  (Ctrl-C to stop)")
 
     serve_labels(store, host=host, port=port, allow_remote=allow_remote, config=config,
                  author=f"{author}@web" if author else None, on_ready=ready, on_warning=echo_err)

@@ -21,8 +21,7 @@ import enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import typer
-
+from workbench.cli.cmdline import Argument, Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, ClusterOpt, StoreOpt, echo_err, format_table, split_list
 from workbench.cli.skipped import echo_skipped, skipped_status
 from workbench.core import suffix_help
@@ -33,12 +32,12 @@ if TYPE_CHECKING:
 
 __all__ = ["register"]
 
-ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML config ([push], [dataset], [model]).")]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
-RunsOpt = Annotated[list[str] | None, typer.Option(
+ConfigOpt = Annotated[Path | None, Option("--config", help="TOML config ([push], [dataset], [model]).")]
+JsonOpt = Annotated[bool, Option("--json", help="Print JSON instead of a table.")]
+RunsOpt = Annotated[list[str] | None, Option(
     "--runs", help="Runs: ids, id prefixes, bag names or paths (repeatable or comma-separated).")]
 
-ModelOpt = Annotated[str | None, typer.Option(
+ModelOpt = Annotated[str | None, Option(
     "--model", metavar="<model>", help="A model file, or the id (or a unique id prefix) of one of the "
     "store's models, see 'workbench models' (default: the store's latest model).")]
 
@@ -76,7 +75,7 @@ def push_events(
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
     runs: RunsOpt = None,
-    force: Annotated[bool, typer.Option("--force", help="Recompute runs already done with this config.")]
+    force: Annotated[bool, Option("--force", help="Recompute runs already done with this config.")]
     = False,
     json_out: JsonOpt = False,
     cluster: ClusterOpt = None,
@@ -94,7 +93,7 @@ def push_events(
     if json_out:
         echo_json([_push_record(r) for r in results])
     else:
-        typer.echo(format_rows([_push_row(r) for r in results]) if results else "no runs in the store")
+        echo(format_rows([_push_row(r) for r in results]) if results else "no runs in the store")
     echo_skipped(skipped)
     return skipped_status(skipped, len(results) - len(skipped))
 
@@ -102,10 +101,10 @@ def push_events(
 def dataset(
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
-    out: Annotated[Path | None, typer.Option(
+    out: Annotated[Path | None, Option(
         "--out", help=f"Write the table to this file, in the format its suffix names ({suffix_help()}).")]
     = None,
-    fmt: Annotated[DatasetFormatChoice | None, typer.Option(
+    fmt: Annotated[DatasetFormatChoice | None, Option(
         "--format", help="parquet, csv or json, whatever the suffix of --out (default: from the suffix).")]
     = None,
     json_out: JsonOpt = False,
@@ -119,12 +118,12 @@ def dataset(
         echo_json(res.as_dict())
     else:
         ds = res.dataset
-        typer.echo(format_table(res.per_run(), "table"))
-        typer.echo(f"{ds.n_rows} rows from {ds.n_runs} runs"
-                   + (f", written to {out} ({res.fmt})" if out else ""))
+        echo(format_table(res.per_run(), "table"))
+        echo(f"{ds.n_rows} rows from {ds.n_runs} runs"
+             + (f", written to {out} ({res.fmt})" if out else ""))
         for reason, ids in ds.dropped.items():
             if ids:
-                typer.echo(f"left out ({reason}): {', '.join(ids)}")
+                echo(f"left out ({reason}): {', '.join(ids)}")
     echo_skipped(res.skipped)
     return skipped_status(res.skipped)
 
@@ -132,13 +131,13 @@ def dataset(
 def fit(
     store: StoreOpt = DEFAULT_STORE,
     config: ConfigOpt = None,
-    split: Annotated[SplitChoice | None, typer.Option("--split", help="Headline split: run (default) or "
-                                                                     "random.")] = None,
-    test_size: Annotated[float | None, typer.Option("--test-size", help="Test share (default 0.3).")] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Split and estimator seed.")] = None,
-    estimator: Annotated[str | None, typer.Option(
+    split: Annotated[SplitChoice | None, Option("--split", help="Headline split: run (default) or "
+                                                               "random.")] = None,
+    test_size: Annotated[float | None, Option("--test-size", help="Test share (default 0.3).")] = None,
+    seed: Annotated[int | None, Option("--seed", help="Split and estimator seed.")] = None,
+    estimator: Annotated[str | None, Option(
         "--estimator", help="censored_bayes (default), bayesian_ridge or gaussian_process.")] = None,
-    out: Annotated[Path | None, typer.Option(
+    out: Annotated[Path | None, Option(
         "--out", help="Also write the model to this file (it is always registered in the store).")] = None,
     json_out: JsonOpt = False,
 ) -> int:
@@ -156,9 +155,9 @@ def fit(
     if json_out:
         echo_json(res.as_dict())
     else:
-        typer.echo(fit_text(res))
+        echo(fit_text(res))
         if res.registered is not None:
-            typer.echo(_registered_text(res, store))
+            echo(_registered_text(res, store))
     for line in res.warnings:
         echo_err(f"warning: {line}")
     echo_skipped(res.skipped)
@@ -166,12 +165,12 @@ def fit(
 
 
 def predict(
-    paths: Annotated[list[Path] | None, typer.Argument(help="Bags to score (ingested first if needed).")]
+    paths: Annotated[list[Path] | None, Argument(help="Bags to score (ingested first if needed).")]
     = None,
     runs: RunsOpt = None,
     store: StoreOpt = DEFAULT_STORE,
     model: ModelOpt = None,
-    config: Annotated[Path | None, typer.Option(
+    config: Annotated[Path | None, Option(
         "--config", help="TOML config: [ingest]; [features], [frames] and [push] for new bags when the model "
         "does not record its own.")] = None,
     json_out: JsonOpt = False,
@@ -191,20 +190,20 @@ def predict(
     if json_out:
         echo_json(res.as_dict())
     else:
-        typer.echo(format_table(res.table.select(_PREDICT_COLUMNS), "table"))
+        echo(format_table(res.table.select(_PREDICT_COLUMNS), "table"))
     echo_skipped(res.skipped)
     return skipped_status(res.skipped, len(res.run_ids))
 
 
 def evaluate(
     store: StoreOpt = DEFAULT_STORE,
-    model: Annotated[str | None, typer.Option(
+    model: Annotated[str | None, Option(
         "--model", metavar="<model>", help="A model file, or the id (or a unique id prefix) of a model of "
         "--model-store (default: its latest model).")] = None,
-    model_store: Annotated[Path | None, typer.Option(
+    model_store: Annotated[Path | None, Option(
         "--model-store", metavar="<path>", help="The store the model was fitted on, where --model ids are "
         "looked up (default: --store).")] = None,
-    config: Annotated[Path | None, typer.Option(
+    config: Annotated[Path | None, Option(
         "--config", help="TOML config: [features] and [frames] when neither the model nor its store records "
         "its feature config.")] = None,
     json_out: JsonOpt = False,
@@ -223,7 +222,7 @@ def evaluate(
     if json_out:
         echo_json(res.as_dict())
     else:
-        typer.echo(evaluate_text(res))
+        echo(evaluate_text(res))
     echo_skipped(res.skipped)
     return skipped_status(res.skipped)
 
@@ -251,15 +250,15 @@ def models(
 
     table = list_models(store, full=json_out)
     if json_out:
-        typer.echo(format_table(table, "json"))
+        echo(format_table(table, "json"))
     elif table.num_rows:
-        typer.echo(format_table(table, "table"))
+        echo(format_table(table, "table"))
     else:
-        typer.echo(f"no models in {store}; fit one with 'workbench fit'")
+        echo(f"no models in {store}; fit one with 'workbench fit'")
     return 0
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``push-events``, ``dataset``, ``fit``, ``predict``, ``evaluate`` and ``models`` to ``app``."""
     app.command("push-events")(push_events)
     app.command("dataset")(dataset)

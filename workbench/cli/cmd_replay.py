@@ -11,8 +11,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
-import typer
-
+from workbench.cli.cmdline import Argument, Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, ClusterOpt, StoreOpt, format_table
 from workbench.cli.skipped import echo_skipped, skipped_status
 
@@ -23,34 +22,34 @@ if TYPE_CHECKING:
 __all__ = ["register"]
 
 _NAMING = "a run id, a unique id prefix, the bag name (with or without the suffix) or the bag's path"
-RunsArg = Annotated[list[str] | None, typer.Argument(help=(
+RunsArg = Annotated[list[str] | None, Argument(help=(
     f"Runs to replay (with --calibrate: to fit on; none: every run, the --held-out ones excepted), each "
     f"{_NAMING}."))]
-ParamsOpt = Annotated[Path | None, typer.Option("--params", help="Replay parameter file ([replay] TOML).")]
-TruthOpt = Annotated[bool, typer.Option("--truth", help=(
+ParamsOpt = Annotated[Path | None, Option("--params", help="Replay parameter file ([replay] TOML).")]
+TruthOpt = Annotated[bool, Option("--truth", help=(
     "Build the twin from the simulated run's truth sidecar."))]
-JobsOpt = Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object per run.")]
-CalibrateOpt = Annotated[bool, typer.Option("--calibrate", help=(
+JobsOpt = Annotated[int, Option("--jobs", min=1, help="Worker processes.")]
+JsonOpt = Annotated[bool, Option("--json", help="Print one JSON object per run.")]
+CalibrateOpt = Annotated[bool, Option("--calibrate", help=(
     "Fit --param parameters to the runs: their posterior by the ensemble likelihood of each logged "
     "peak, plateau and outcome (--ensemble twins per run, 8 by default), written to --out."))]
-ObjectiveOpt = Annotated[str, typer.Option("--objective", help=(
+ObjectiveOpt = Annotated[str, Option("--objective", help=(
     "What --calibrate fits by: likelihood (the posterior, by ensemble likelihood) or nrmse (one twin's "
     "mean nrmse_50ms, minimised; the old method)."))]
-ParamOpt = Annotated[list[str] | None, typer.Option("--param", help=(
+ParamOpt = Annotated[list[str] | None, Option("--param", help=(
     "Parameter to calibrate (repeatable): physics.mu_static (default), physics.mu_kinetic, "
     "physics.tool_mu, arm.kp_n_m, mass_scale."))]
-HeldOutOpt = Annotated[list[str] | None, typer.Option("--held-out", help="Runs to report held-out error on "
-                                                                       "(named as the runs are).")]
-HeldOutCloudOpt = Annotated[bool, typer.Option("--held-out-cloud", help=(
+HeldOutOpt = Annotated[list[str] | None, Option("--held-out", help="Runs to report held-out error on "
+                                                                 "(named as the runs are).")]
+HeldOutCloudOpt = Annotated[bool, Option("--held-out-cloud", help=(
     "Build the held-out twins from the cloud even with --truth (calibrate on true geometry, check on "
     "perceived)."))]
-OutOpt = Annotated[Path, typer.Option("--out", help="Where --calibrate writes the calibrated parameters.")]
-EnsembleOpt = Annotated[int | None, typer.Option("--ensemble", min=2, help=(
+OutOpt = Annotated[Path, Option("--out", help="Where --calibrate writes the calibrated parameters.")]
+EnsembleOpt = Annotated[int | None, Option("--ensemble", min=2, help=(
     "Replay each run with K twins drawn from the priors (friction, mass, the rock's initial pose; "
     "[replay.ensemble] of --params) and report the band's coverage of the log, p_moved and the CRPS of "
     "its peak and plateau. With --calibrate: the twins per run and parameter point."))]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the --ensemble draws.")]
+SeedOpt = Annotated[int, Option("--seed", help="Seed of the --ensemble draws.")]
 
 _TABLE_COLUMNS = ("run_id", "status", "nrmse_50ms", "peak_error_n", "plateau_error_n", "lag_s", "moved_log",
                   "moved_sim", "mass_kg")
@@ -100,19 +99,19 @@ def _echo_outcomes(res: ReplayResult, json_out: bool) -> None:
     rows = [_row(o) for o in res.outcomes]
     if json_out:
         for r in rows:
-            typer.echo(json.dumps(r))
+            echo(json.dumps(r))
         return
     import pyarrow as pa
 
     cols = _TABLE_COLUMNS + (_ENSEMBLE_COLUMNS if any(o.ensemble for o in res.outcomes) else ())
-    typer.echo(format_table(pa.Table.from_pylist([{k: r.get(k) for k in cols} for r in rows]), "table"))
+    echo(format_table(pa.Table.from_pylist([{k: r.get(k) for k in cols} for r in rows]), "table"))
 
 
 def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
     res = rep.result
     values = {n: res.params.value(n) for n in res.names}
     if json_out:
-        typer.echo(json.dumps({
+        echo(json.dumps({
             "params_file": str(rep.params_path), "method": res.method, "names": list(res.names),
             "values": values, "objective_initial": res.initial_objective, "objective": res.objective,
             "held_out_twins": rep.held_out_source, "held_out_before": _num(rep.held_out_before),
@@ -121,7 +120,7 @@ def _echo_calibration(rep: CalibrationReport, json_out: bool) -> None:
             "skipped": [s.as_dict() for s in rep.skipped],
         }, indent=2))
         return
-    typer.echo("\n".join([
+    echo("\n".join([
         f"calibrated {', '.join(f'{k} = {v:.6g}' for k, v in values.items())} ({res.method}, "
         f"{len(res.path)} evaluations)",
         f"mean nrmse_50ms on the fit runs: {res.initial_objective:.4f} -> {res.objective:.4f}",
@@ -146,7 +145,7 @@ def _score_text(s: HeldOutScore) -> str:
 def _echo_likelihood(rep: LikelihoodCalibration, json_out: bool) -> None:
     post = rep.posterior
     if json_out:
-        typer.echo(json.dumps({
+        echo(json.dumps({
             "params_file": str(rep.params_path), "method": post.method, "names": list(post.names),
             "k": post.k, "seed": post.seed,
             "posterior": {n: {"mean": post.mean[n], "sd": post.sd[n], "sd_log": _num(post.sd_log[n]),
@@ -173,7 +172,7 @@ def _echo_likelihood(rep: LikelihoodCalibration, json_out: bool) -> None:
         lines.append("held-out, calibrated: " + _score_text(rep.held_out_calibrated))
     lines.append(f"wrote {rep.params_path} (ensembles drawn from it spread friction by "
                  f"{rep.priors.mu_sigma:.3g})")
-    typer.echo("\n".join(lines))
+    echo("\n".join(lines))
 
 
 def replay(runs: RunsArg = None, store: StoreOpt = DEFAULT_STORE, params: ParamsOpt = None,
@@ -207,6 +206,6 @@ def replay(runs: RunsArg = None, store: StoreOpt = DEFAULT_STORE, params: Params
     return skipped_status(res.skipped, res.n_done)
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``replay`` to ``app``."""
     app.command("replay")(replay)

@@ -10,8 +10,7 @@ import enum
 from pathlib import Path
 from typing import Annotated
 
-import typer
-
+from workbench.cli.cmdline import Group, Option, echo
 from workbench.cli.common import DEFAULT_STORE, StoreOpt, split_list
 from workbench.cli.skipped import echo_skipped, skipped_status
 
@@ -28,24 +27,24 @@ class FormatChoice(enum.StrEnum):
 
 def report(
     store: StoreOpt = DEFAULT_STORE,
-    model: Annotated[str | None, typer.Option(
+    model: Annotated[str | None, Option(
         "--model", metavar="<model>", help="Model of the model sections: a model file, or the id (or a "
         "unique id prefix) of one of the store's models, see 'workbench models' (default: the store's "
         "latest model).")] = None,
-    fmt: Annotated[FormatChoice, typer.Option("--format", help="Output format.")] = FormatChoice.both,
+    fmt: Annotated[FormatChoice, Option("--format", help="Output format.")] = FormatChoice.both,
     out: Annotated[
-        Path | None, typer.Option("--out", help="Output folder [default: reports/<store name>/].")
+        Path | None, Option("--out", help="Output folder [default: reports/<store name>/].")
     ] = None,
     runs: Annotated[
         list[str] | None,
-        typer.Option("--runs", help="Runs: ids, id prefixes, bag names or paths (repeatable or "
-                                    "comma-separated)."),
+        Option("--runs", help="Runs: ids, id prefixes, bag names or paths (repeatable or "
+                              "comma-separated)."),
     ] = None,
     where: Annotated[
         str | None,
-        typer.Option("--where", help="SQL condition on runs r and labels l, e.g. \"l.terrain = 'flat'\"."),
+        Option("--where", help="SQL condition on runs r and labels l, e.g. \"l.terrain = 'flat'\"."),
     ] = None,
-    max_traces: Annotated[int, typer.Option("--max-traces", help="Runs in the force-trace grids.")] = 12,
+    max_traces: Annotated[int, Option("--max-traces", help="Runs in the force-trace grids.")] = 12,
 ) -> int:
     """Render the report: campaign summary, force, model, perception, traces, VPP and replay sections.
 
@@ -58,11 +57,11 @@ def report(
     config = ReportConfig(run_ids=tuple(split_list(runs)), where=where, max_traces=max_traces)
     with feedback(item_lines=True):  # a line per section built and per section drawn
         result = make_report(store, out, model_path=model, fmt=fmt.value, config=config)
-    typer.echo(report_text(result))
+    echo(report_text(result))
     echo_skipped(result.skipped)
     return skipped_status(result.skipped)
 
 
-def register(app: typer.Typer) -> None:
+def register(app: Group) -> None:
     """Add ``report`` to ``app``."""
     app.command("report")(report)

@@ -7,9 +7,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import typer
-
 from workbench.app.config import DEFAULT_STORE
+from workbench.cli.cmdline import Option, echo
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -36,21 +35,21 @@ _EXIT_BY_OUTCOME: Mapping[Outcome, int] = {"ok": EXIT_OK, "partial": EXIT_DAMAGE
 
 ClusterOpt = Annotated[
     str | None,
-    typer.Option("--cluster", help="Run on a Dask cluster: tcp://HOST:PORT (a running 'dask scheduler') or "
-                 "local:N (N local worker processes) (default: the config file's cluster address, else "
-                 "this machine)."),
+    Option("--cluster", help="Run on a Dask cluster: tcp://HOST:PORT (a running 'dask scheduler') or "
+           "local:N (N local worker processes) (default: the config file's cluster address, else "
+           "this machine)."),
 ]
 
 StoreOpt = Annotated[
     Path,
-    typer.Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
-                 show_default=True),
+    Option("--store", envvar="WORKBENCH_STORE", help="Store folder (env WORKBENCH_STORE).",
+           show_default=True),
 ]
 
 
 def echo_err(text: str) -> None:
     """Print one line to standard error."""
-    typer.echo(text, err=True)
+    echo(text, err=True)
 
 
 def exit_status(outcome: Outcome) -> int:

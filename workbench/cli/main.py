@@ -14,9 +14,8 @@ import sys
 from pathlib import Path
 from typing import Annotated
 
-import typer
-
 from workbench import __version__
+from workbench.cli.cmdline import Argument, Exit, Group, Option, UsageError, echo
 from workbench.cli.common import (
     DEFAULT_STORE,
     EXIT_OK,
@@ -37,48 +36,45 @@ __all__ = ["app", "main"]
 _RUNS_HELP = ("Repeatable or comma-separated; a run is named by its id, a unique id prefix, its bag name "
              "(with or without the suffix) or the bag's path.")
 
-app = typer.Typer(
+app = Group(
     name="workbench",
     help="Rock Pushability Workbench: ingest robot bags, compute features, learn pushability.",
     no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
 )
 
 
 
 def _version(value: bool) -> None:
     if value:
-        typer.echo(f"workbench {__version__}")
-        raise typer.Exit(0)
+        echo(f"workbench {__version__}")
+        raise Exit(0)
 
 
 @app.callback()
 def _root(
-    traceback: Annotated[bool, typer.Option("--traceback", help="Show full tracebacks on errors.")] = False,
-    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
-                                          help="Print the version and exit.")] = False,
+    traceback: Annotated[bool, Option("--traceback", help="Show full tracebacks on errors.")] = False,
+    version: Annotated[bool, Option("--version", callback=_version, is_eager=True,
+                                    help="Print the version and exit.")] = False,
 ) -> None:
     """Rock Pushability Workbench."""
 
 
 @app.command()
 def ingest(
-    paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
+    paths: Annotated[list[Path], Argument(help="Bags, rosbag2 folders, or folders to search.")],
     store: StoreOpt = DEFAULT_STORE,
-    topics: Annotated[list[str] | None, typer.Option("--topics", help="Topics to ingest (repeatable; "
-                                                     "default: every PointCloud2 and WrenchStamped).")]
+    topics: Annotated[list[str] | None, Option("--topics", help="Topics to ingest (repeatable; "
+                                               "default: every PointCloud2 and WrenchStamped).")]
     = None,
-    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([ingest] section).")]
+    config: Annotated[Path | None, Option("--config", help="TOML config ([ingest] section).")]
     = None,
-    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
-    force: Annotated[bool, typer.Option("--force", help="Re-ingest inputs already in the store.")] = False,
-    no_features: Annotated[bool, typer.Option("--no-features",
-                                              help="Store decoded data only; compute features later.")]
+    jobs: Annotated[int, Option("--jobs", min=1, help="Worker processes.")] = 1,
+    force: Annotated[bool, Option("--force", help="Re-ingest inputs already in the store.")] = False,
+    no_features: Annotated[bool, Option("--no-features",
+                                        help="Store decoded data only; compute features later.")]
     = False,
-    profile: Annotated[str | None, typer.Option("--profile", help="Feature profile: paper (default) or "
-                                                "study-code (the published code's parameters).")]
+    profile: Annotated[str | None, Option("--profile", help="Feature profile: paper (default) or "
+                                          "study-code (the published code's parameters).")]
     = None,
     cluster: ClusterOpt = None,
 ) -> int:
@@ -93,9 +89,9 @@ def ingest(
     with feedback():
         batch = ingest_inputs(paths, store, setup, force=force, jobs=jobs,
                               cluster=cluster_address(cluster, config),
-                              on_result=lambda r: typer.echo(status_line(r)))
+                              on_result=lambda r: echo(status_line(r)))
     damaged = f" ({batch.n_damaged} damaged, partly read)" if batch.n_damaged else ""
-    typer.echo(f"{batch.n_stored} of {len(batch.results)} input(s) stored in {store}{damaged}")
+    echo(f"{batch.n_stored} of {len(batch.results)} input(s) stored in {store}{damaged}")
     return exit_status(batch.outcome)
 
 
@@ -103,12 +99,12 @@ def ingest(
 def features(
     store: StoreOpt = DEFAULT_STORE,
     runs_: Annotated[list[str] | None,
-                     typer.Option("--runs", help=f"Runs (default: every run). {_RUNS_HELP}")] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([features], [frames]).")]
+                     Option("--runs", help=f"Runs (default: every run). {_RUNS_HELP}")] = None,
+    config: Annotated[Path | None, Option("--config", help="TOML config ([features], [frames]).")]
     = None,
-    profile: Annotated[str | None, typer.Option("--profile", help="paper (default) or study-code.")]
+    profile: Annotated[str | None, Option("--profile", help="paper (default) or study-code.")]
     = None,
-    force: Annotated[bool, typer.Option("--force", help="Recompute features that exist.")] = False,
+    force: Annotated[bool, Option("--force", help="Recompute features that exist.")] = False,
     cluster: ClusterOpt = None,
 ) -> int:
     """Compute perception features (the obstacles table) for stored runs, re-reading their bags.
@@ -120,11 +116,11 @@ def features(
     from workbench.cli.progress import feedback
 
     cfg = load_perception_config(config, profile)
-    typer.echo(f"feature config {cfg.key}")
+    echo(f"feature config {cfg.key}")
     with feedback():
         results = compute_features(store, cfg, split_list(runs_), force=force,
                                    cluster=cluster_address(cluster, config),
-                                   on_result=lambda r: typer.echo(feature_line(r)))
+                                   on_result=lambda r: echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
     return skipped_status(skipped, len(results) - len(skipped))
@@ -132,8 +128,8 @@ def features(
 
 @app.command()
 def info(
-    paths: Annotated[list[Path], typer.Argument(help="Bags, rosbag2 folders, or folders to search.")],
-    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array, one object per bag.")]
+    paths: Annotated[list[Path], Argument(help="Bags, rosbag2 folders, or folders to search.")],
+    json_out: Annotated[bool, Option("--json", help="Print a JSON array, one object per bag.")]
     = False,
 ) -> int:
     """Describe bags like `rosbag info`: format, storage, compression, duration, topics, health."""
@@ -144,7 +140,7 @@ def info(
         if isinstance(entry, BagFailure):
             echo_err(f"FAILED   {entry.message}")
         elif not json_out:
-            typer.echo(bag_text(entry))
+            echo(bag_text(entry))
 
     report = describe_bags(paths, on_bag=show)
     if json_out:
@@ -155,13 +151,13 @@ def info(
 @app.command()
 def runs(
     store: StoreOpt = DEFAULT_STORE,
-    json_out: Annotated[bool, typer.Option("--json", help="Print a JSON array of run objects.")] = False,
+    json_out: Annotated[bool, Option("--json", help="Print a JSON array of run objects.")] = False,
 ) -> int:
     """List the runs in the store: short id, bag name, source, extent and health (--json: full ids)."""
     from workbench.app.catalog import list_runs
 
     table = list_runs(store, short_ids=not json_out)
-    typer.echo(format_table(table, "json" if json_out else "table"))
+    echo(format_table(table, "json" if json_out else "table"))
     return EXIT_OK
 
 
@@ -183,10 +179,10 @@ class FileFormat(enum.StrEnum):
 
 @app.command()
 def query(
-    sql: Annotated[str, typer.Argument(help="DuckDB SQL; tables are views by their names.")],
+    sql: Annotated[str, Argument(help="DuckDB SQL; tables are views by their names.")],
     store: StoreOpt = DEFAULT_STORE,
-    fmt: Annotated[OutFormat, typer.Option("--format", help="table, csv or json.")] = OutFormat.table,
-    allow_write: Annotated[bool, typer.Option(
+    fmt: Annotated[OutFormat, Option("--format", help="table, csv or json.")] = OutFormat.table,
+    allow_write: Annotated[bool, Option(
         "--allow-write", help="Run any DuckDB statement (COPY TO, ATTACH, INSTALL, files anywhere). "
         "Risky: it can overwrite or empty the store's own files.")] = False,
 ) -> int:
@@ -197,20 +193,20 @@ def query(
     files outside the store are refused (exit 2)."""
     from workbench.app.catalog import run_query
 
-    typer.echo(format_table(run_query(store, sql, allow_write=allow_write), fmt.value))
+    echo(format_table(run_query(store, sql, allow_write=allow_write), fmt.value))
     return EXIT_OK
 
 
 @app.command()
 def export(
-    table: Annotated[str, typer.Argument(help="Table name, e.g. frames.")],
-    out: Annotated[Path, typer.Option("--out", help="Output file, in the format its suffix names "
-                                                    f"({suffix_help()}).")],
+    table: Annotated[str, Argument(help="Table name, e.g. frames.")],
+    out: Annotated[Path, Option("--out", help="Output file, in the format its suffix names "
+                                              f"({suffix_help()}).")],
     store: StoreOpt = DEFAULT_STORE,
-    fmt: Annotated[FileFormat | None, typer.Option(
+    fmt: Annotated[FileFormat | None, Option(
         "--format", help="parquet, csv or json, whatever the suffix of --out (default: from the suffix).")]
     = None,
-    runs_: Annotated[list[str] | None, typer.Option("--runs", help=f"Only these runs' rows. {_RUNS_HELP}")]
+    runs_: Annotated[list[str] | None, Option("--runs", help=f"Only these runs' rows. {_RUNS_HELP}")]
     = None,
 ) -> int:
     """Write one table of the store (or the rows of --runs) to a file: Parquet, CSV or a JSON array of
@@ -220,7 +216,7 @@ def export(
 
     kind = format_for(out, fmt.value if fmt else None)  # a usage error before anything is read
     n = export_table(store, table, fmt.value if fmt else None, out, runs=split_list(runs_))
-    typer.echo(f"wrote {n} rows of {table} to {out} ({kind})")
+    echo(f"wrote {n} rows of {table} to {out} ({kind})")
     return EXIT_OK
 
 
@@ -235,13 +231,13 @@ class SimFormat(enum.StrEnum):
 
 @app.command()
 def simulate(
-    out: Annotated[Path, typer.Option("--out", help="Folder for the bags and truth sidecars.")],
-    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of experiments.")] = 90,
-    fmt: Annotated[SimFormat, typer.Option("--format", help="Bag format.")] = SimFormat.ros2_mcap,
-    seed: Annotated[int, typer.Option("--seed", help="Campaign seed (same seed, same bytes).")] = 0,
-    config: Annotated[Path | None, typer.Option("--config", help="TOML config ([sim] section).")]
+    out: Annotated[Path, Option("--out", help="Folder for the bags and truth sidecars.")],
+    runs_: Annotated[int, Option("--runs", min=1, help="Number of experiments.")] = 90,
+    fmt: Annotated[SimFormat, Option("--format", help="Bag format.")] = SimFormat.ros2_mcap,
+    seed: Annotated[int, Option("--seed", help="Campaign seed (same seed, same bytes).")] = 0,
+    config: Annotated[Path | None, Option("--config", help="TOML config ([sim] section).")]
     = None,
-    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 1,
+    jobs: Annotated[int, Option("--jobs", min=1, help="Worker processes.")] = 1,
     cluster: ClusterOpt = None,
 ) -> int:
     """Simulate a pushing campaign in MuJoCo and write it as real bags with ground-truth sidecars."""
@@ -253,19 +249,19 @@ def simulate(
     cfg = load_sim_config(config)
     with feedback():
         paths = run_simulate(runs_, out, fmt.value, seed, cfg, jobs, cluster=cluster_address(cluster, config),
-                             on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"))
-    typer.echo(f"wrote {len(paths)} bag(s) to {out}")
+                             on_done=lambda i, p: echo(f"run {i:3d}  {p}"))
+    echo(f"wrote {len(paths)} bag(s) to {out}")
     return EXIT_OK
 
 
 @app.command()
 def demo(
-    runs_: Annotated[int, typer.Option("--runs", min=1, help="Number of simulated experiments.")] = 90,
-    out: Annotated[Path, typer.Option("--out", help="Output folder.")] = Path("reports/demo"),
-    jobs: Annotated[int, typer.Option("--jobs", min=1, help="Worker processes.")] = 2,
-    seed: Annotated[int, typer.Option("--seed", help="Campaign seed.")] = 0,
-    fresh: Annotated[bool, typer.Option("--fresh", help="Delete a previous demo's bags and store first "
-                                                       "(a folder with the same campaign is reused).")]
+    runs_: Annotated[int, Option("--runs", min=1, help="Number of simulated experiments.")] = 90,
+    out: Annotated[Path, Option("--out", help="Output folder.")] = Path("reports/demo"),
+    jobs: Annotated[int, Option("--jobs", min=1, help="Worker processes.")] = 2,
+    seed: Annotated[int, Option("--seed", help="Campaign seed.")] = 0,
+    fresh: Annotated[bool, Option("--fresh", help="Delete a previous demo's bags and store first "
+                                                 "(a folder with the same campaign is reused).")]
     = False,
 ) -> int:
     """The main job on built-in data: simulate a campaign, ingest it, label it from the simulator's
@@ -277,10 +273,10 @@ def demo(
 
     with feedback(item_lines=("report", "render")):  # the bags print their own lines
         res = run_demo(runs_, out, seed=seed, jobs=jobs, fresh=fresh,
-                       on_stage=lambda s: typer.echo(f"== {s}"),
-                       on_done=lambda i, p: typer.echo(f"run {i:3d}  {p}"),
-                       on_result=lambda r: typer.echo(status_line(r)))
-    typer.echo(demo_text(res))
+                       on_stage=lambda s: echo(f"== {s}"),
+                       on_done=lambda i, p: echo(f"run {i:3d}  {p}"),
+                       on_result=lambda r: echo(status_line(r)))
+    echo(demo_text(res))
     for line in res.fit_warnings:
         echo_err(f"warning: {line}")
     echo_skipped(res.skipped)
@@ -297,23 +293,11 @@ def _register_commands() -> None:
     cmd_report.register(app)
     cmd_replay.register(app)
     register_export(app)
-    app.add_typer(cmd_label.label_app, name="label")
-    app.add_typer(cmd_config.config_app, name="config")
+    app.add_group(cmd_label.label_app, name="label")
+    app.add_group(cmd_config.config_app, name="config")
 
 
 _register_commands()
-
-
-def _click_exception_type() -> type[Exception]:
-    """The base of the usage errors that typer's parser raises (``ClickException``).
-
-    Found from ``typer.BadParameter``, a public name in every typer release: before 0.2x it is click's
-    own class, later typer bundles a private copy of click whose classes are not click's (so a handler
-    for ``click.ClickException`` would never match and every usage error became a traceback)."""
-    for cls in typer.BadParameter.__mro__:
-        if cls.__name__ == "ClickException":
-            return cls
-    return typer.BadParameter  # pragma: no cover (every typer has a ClickException base)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -324,15 +308,15 @@ def main(argv: list[str] | None = None) -> None:
     ``--traceback`` (or ``WORKBENCH_TRACEBACK=1``) re-raises either instead."""
     args = list(sys.argv[1:] if argv is None else argv)
     show_traceback = "--traceback" in args or os.environ.get("WORKBENCH_TRACEBACK") == "1"
-    command = typer.main.get_command(app)
-    click_exception = _click_exception_type()
     try:
-        rv = command.main(args=args, prog_name="workbench", standalone_mode=False)
-    except typer.Exit as exc:
+        rv = app.run(args, prog="workbench")
+    except Exit as exc:
         code = exc.exit_code
-    except typer.Abort:
-        echo_err("workbench: aborted")
-        code = 130
+    except UsageError as exc:
+        if show_traceback:
+            raise
+        exc.show()
+        code = exc.exit_code
     except WorkbenchError as exc:
         if show_traceback:
             raise
@@ -341,11 +325,10 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         echo_err("workbench: interrupted")
         code = 130
-    except Exception as exc:
-        if not isinstance(exc, click_exception) or show_traceback:
-            raise
-        exc.show()  # type: ignore[attr-defined]
-        code = int(exc.exit_code)  # type: ignore[attr-defined]
+    except BrokenPipeError:  # the reader went away (``workbench query ... | head``): nothing to say
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that the flush at exit does not complain again
+        code = EXIT_OK
     else:
         code = rv if isinstance(rv, int) else EXIT_OK
     sys.exit(code)

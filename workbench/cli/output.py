@@ -12,8 +12,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-import typer
-
+from workbench.cli.cmdline import echo
 from workbench.cli.common import format_table
 
 if TYPE_CHECKING:
@@ -33,7 +32,7 @@ _DEMO_METRICS = ("r2", "mae", "rmse", "coverage_68", "coverage_95", "accuracy", 
 
 def echo_json(doc: object, indent: int | None = 2) -> None:
     """Print ``doc`` as one JSON document."""
-    typer.echo(json.dumps(doc, indent=indent))
+    echo(json.dumps(doc, indent=indent))
 
 
 def format_rows(rows: Sequence[Mapping[str, Any]], fmt: str = "table") -> str:

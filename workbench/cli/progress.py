@@ -19,8 +19,7 @@ from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
-import typer
-
+from workbench.cli.cmdline import echo
 from workbench.core.progress import listening
 
 if TYPE_CHECKING:
@@ -66,7 +65,7 @@ class LineListener:
         self._tasks[0] = (what, total, done)
         if self.item_lines is True or (self.item_lines and what in self.item_lines):
             count = f"{done}/{total}" if total is not None else str(done)
-            typer.echo(f"{what:10} {count:>7}  {item}", err=self.err)
+            echo(f"{what:10} {count:>7}  {item}", err=self.err)
 
     def end(self) -> None:
         if self._tasks:
