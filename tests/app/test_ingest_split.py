@@ -11,6 +11,7 @@ from __future__ import annotations
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pytest
@@ -184,3 +185,47 @@ def test_a_merge_that_fails_leaves_no_run_and_no_parts(bags: dict[str, Path], tm
     store = Store.open(tmp_path / "split", create=True)
     assert store.run_ids() == []
     assert not any((tmp_path / "split" / "staging").iterdir())
+
+
+def _two_wrench_topics(path: Path, fmt: str) -> Path:
+    """Clouds, a 500 Hz wrench and a second, 333 Hz one: their samples interleave in log time."""
+    import factories as f
+
+    ros1 = fmt == "ros1"
+    ts = f._typestore(ros1)
+    items = f._messages(ts, f.make_clouds(50, 20_000), f.make_wrenches(2500, seed=1), ros1)
+    items += [(t + 7, "/ft_second", kind, msg)
+              for t, _, kind, msg in f._messages(ts, [], f.make_wrenches(2500, seed=2, hz=333.0), ros1)]
+    items.sort(key=lambda x: (x[0], x[1]))
+    if ros1:
+        from rosbags.rosbag1 import Writer as Writer1
+
+        writer: Any = Writer1(path)
+    else:
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as Writer2
+
+        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    with writer as w:
+        conns: dict[str, Any] = {}
+        for log_ns, topic, kind, msg in items:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, kind, typestore=ts)
+            data = ts.serialize_ros1(msg, kind) if ros1 else ts.serialize_cdr(msg, kind)
+            w.write(conns[topic], log_ns, data)
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+def test_two_wrench_topics_keep_their_log_time_order_split_or_not(tmp_path: Path, fmt: str) -> None:
+    """The wrench rows are in the order they were read, whatever the batch or part they fell in."""
+    bag = _two_wrench_topics(tmp_path / ("two.bag" if fmt == "ros1" else "two"), fmt)
+    whole, _ = _ingest(bag, tmp_path / "whole", 0)
+    split, items = _ingest(bag, tmp_path / "split", SPLIT)
+    assert (whole.status, split.status) == ("ingested", "ingested")
+    assert whole.n_wrench == split.n_wrench == 5000
+    assert len([i for i in items if " part " in i]) >= 2, items  # it was split
+    wrench = Store.open(tmp_path / "whole").table("wrench")
+    assert wrench.column("log_time_ns").to_pylist() == sorted(wrench.column("log_time_ns").to_pylist())
+    assert set(wrench.column("topic").to_pylist()) == {"/ft_sensor/wrench", "/ft_second"}
+    _assert_same(tmp_path / "whole", tmp_path / "split")

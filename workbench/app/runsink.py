@@ -175,6 +175,13 @@ class MessageFaults:
 _CLOUD_FLUSH_POINTS = 250_000
 """Viewing-copy points handed to the store at once when its writer is open (near a row group)."""
 
+def _as_column(value: Any, n: int) -> np.ndarray:
+    """A column of ``n`` rows: an array as it is, a string repeated, a list of strings as objects."""
+    if isinstance(value, np.ndarray):
+        return value
+    return np.full(n, value, dtype=object) if isinstance(value, str) else np.asarray(value, dtype=object)
+
+
 class RunSink:
     """Accumulates decoded records in column batches and streams them to the run writer."""
 
@@ -284,43 +291,63 @@ class RunSink:
         return _describe_wrench(row[0], cfg.max_force_n, cfg.max_torque_nm)
 
     def _decode_raw_wrenches(self, types: MessageTypes) -> None:
-        groups: dict[int, list[tuple[Connection, int, bytes]]] = defaultdict(list)
-        for item in self.wrench_raw:
-            groups[item[0].id].append(item)
-        self.wrench_raw.clear()
-        cfg = self.config
-        for items in groups.values():
-            con = items[0][0]
-            batch, rejected = split_wrench_batch([p for _, _, p in items], con.encoding)
-            if rejected.size:  # unusual bytes: those one by one, with the generic fallback
-                self._decode_one_by_one(types, [items[i] for i in rejected])
-                keep = np.ones(len(items), np.bool_)
-                keep[rejected] = False
-                items = [items[i] for i in np.flatnonzero(keep)]
-            if not items:
-                continue
-            logs = np.fromiter((t for _, t, _ in items), np.int64, len(items))
-            header_ns = batch.header_stamp_ns
-            v = batch.values
-            frame_id: str | list[str] = batch.frame_id
-            bad = implausible_wrench(v, cfg.max_force_n, cfg.max_torque_nm)
-            if bad.any():
-                for i in np.flatnonzero(bad):
-                    self.faults.skip(con.topic, _IMPLAUSIBLE, int(logs[i]),
-                                     _describe_wrench(v[i], cfg.max_force_n, cfg.max_torque_nm))
-                self.n_wrench -= int(bad.sum())
-                keep = ~bad
-                if not keep.any():
-                    continue
-                logs, header_ns, v = logs[keep], header_ns[keep], v[keep]
-                frame_id = [f for f, k in zip(batch.frame_id, keep, strict=True) if k]
-            stamps, use_log = choose_stamps(cfg.time_sources.get(con.topic, cfg.time_source), header_ns, logs)
-            self.topic_sources[con.topic].update(
-                {"log"} if use_log.all() else ({"header"} if not use_log.any() else {"header", "log"}))
+        """Decode the buffered wrench payloads a connection at a time and write them in the order they
+        were read (log-time order across topics), so that the rows do not depend on where a batch
+        ends: a bag read by chunk ranges gives the rows of a whole-bag read."""
+        groups: dict[int, list[int]] = defaultdict(list)
+        for i, item in enumerate(self.wrench_raw):
+            groups[item[0].id].append(i)
+        raw, self.wrench_raw = self.wrench_raw, []
+        decoded = [d for positions in groups.values()
+                   if (d := self._decode_wrench_group(types, raw, positions)) is not None]
+        if len(decoded) == 1:
+            self.run.writer().append("wrench", decoded[0][1])
+        elif decoded:
+            where = np.concatenate([pos for pos, _ in decoded])
+            order = np.argsort(where, kind="stable")
             self.run.writer().append("wrench", {
-                "stamp_ns": stamps, "log_time_ns": logs, "topic": con.topic,
-                "frame_id": frame_id, "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2], "tx": v[:, 3],
-                "ty": v[:, 4], "tz": v[:, 5]})
+                name: np.concatenate([_as_column(cols[name], len(pos)) for pos, cols in decoded])[order]
+                for name in decoded[0][1]})
+
+    def _decode_wrench_group(self, types: MessageTypes, raw: list[tuple[Connection, int, bytes]],
+                             positions: list[int]) -> tuple[np.ndarray, dict[str, Any]] | None:
+        """The wrench rows of one connection's buffered payloads (and their positions in the buffer);
+        None when none is left (undecodable or implausible samples are skipped and counted)."""
+        items = [raw[i] for i in positions]
+        where = np.asarray(positions, np.int64)
+        cfg = self.config
+        con = items[0][0]
+        batch, rejected = split_wrench_batch([p for _, _, p in items], con.encoding)
+        if rejected.size:  # unusual bytes: those one by one, with the generic fallback
+            self._decode_one_by_one(types, [items[i] for i in rejected])
+            keep = np.ones(len(items), np.bool_)
+            keep[rejected] = False
+            items = [items[i] for i in np.flatnonzero(keep)]
+            where = where[keep]
+        if not items:
+            return None
+        logs = np.fromiter((t for _, t, _ in items), np.int64, len(items))
+        header_ns = batch.header_stamp_ns
+        v = batch.values
+        frame_id: str | list[str] = batch.frame_id
+        bad = implausible_wrench(v, cfg.max_force_n, cfg.max_torque_nm)
+        if bad.any():
+            for i in np.flatnonzero(bad):
+                self.faults.skip(con.topic, _IMPLAUSIBLE, int(logs[i]),
+                                 _describe_wrench(v[i], cfg.max_force_n, cfg.max_torque_nm))
+            self.n_wrench -= int(bad.sum())
+            keep = ~bad
+            if not keep.any():
+                return None
+            logs, header_ns, v, where = logs[keep], header_ns[keep], v[keep], where[keep]
+            frame_id = [f for f, k in zip(batch.frame_id, keep, strict=True) if k]
+        stamps, use_log = choose_stamps(cfg.time_sources.get(con.topic, cfg.time_source), header_ns, logs)
+        self.topic_sources[con.topic].update(
+            {"log"} if use_log.all() else ({"header"} if not use_log.any() else {"header", "log"}))
+        return where, {
+            "stamp_ns": stamps, "log_time_ns": logs, "topic": con.topic,
+            "frame_id": frame_id, "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2], "tx": v[:, 3],
+            "ty": v[:, 4], "tz": v[:, 5]}
 
     def _decode_one_by_one(self, types: MessageTypes, items: list[tuple[Connection, int, bytes]]) -> None:
         """Decode buffered payloads the bulk reader declined; undecodable ones are skipped."""
