@@ -161,3 +161,46 @@ def test_pool_workers_die_with_their_parent_for_every_start_method(tmp_path: Pat
             proc.wait()
     _kill_leftovers(left)
     assert left == [], f"{method}: processes alive {GRACE_S:.0f} s after the kill: {left}"
+
+
+def test_a_pool_worker_killed_mid_ingest_fails_its_bags_and_the_command_finishes(tmp_path: Path) -> None:
+    """A worker killed (the kernel's OOM killer, a user's kill) breaks the process pool: the bags it
+    had, and those not started, are FAILED lines naming why; the bags already stored stay; the command
+    ends with its summary (exit 1, not a traceback); the next ingest stores the rest."""
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    for i in range(4):
+        write_bag(bags / f"run{i}.bag", "ros1", make_clouds(12, 20_000, seed=i), make_wrenches(500, seed=i))
+    store = tmp_path / "store"
+    proc = subprocess.Popen([sys.executable, "-m", "workbench", "ingest", str(bags), "--jobs", "2",
+                             "--store", str(store), "--no-features"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        workers: list[int] = []
+        while time.monotonic() < deadline and proc.poll() is None:
+            workers = _children(proc.pid)
+            if len(workers) >= 2 and _writing(store):
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "ingest finished before a worker could be killed: make the bags bigger"
+        os.kill(workers[0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert "Traceback" not in err, err
+    failed = [line for line in out.splitlines() if line.startswith("FAILED")]
+    assert failed, out
+    assert all(f"{bags}/run" in line and "worker process reading it died" in line for line in failed), failed
+    assert proc.returncode == 1, (out, err)
+    assert out.splitlines()[-1].endswith(f"input(s) stored in {store}")
+    again = subprocess.run([sys.executable, "-m", "workbench", "ingest", str(bags), "--store", str(store),
+                            "--no-features"], capture_output=True, text=True, check=False, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"4 of 4 input(s) stored in {store}" in again.stdout, again.stdout
+    # what the first ingest stored is there ("exists"); a FAILED bag is stored now, or was by the killed
+    # worker just before it died (then "exists" too: nothing is half stored either way)
+    stored_now = {line.split()[1] for line in again.stdout.splitlines() if line.startswith("ok ")}
+    assert stored_now <= {line.split()[1].removesuffix(":") for line in failed}, (failed, again.stdout)

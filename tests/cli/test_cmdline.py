@@ -9,7 +9,7 @@ from typing import Annotated, Any
 
 import pytest
 
-from workbench.cli.cmdline import Argument, Group, Option, UsageError
+from workbench.cli.cmdline import Argument, CommandLineError, Group, Option
 from workbench.cli.testing import CliRunner
 
 
@@ -119,7 +119,7 @@ def test_a_mistake_is_a_usage_error_naming_the_reason(case: str) -> None:
 
 def test_the_usage_error_is_raised_for_standalone_mode_false() -> None:
     res = CliRunner().invoke(_app({}), ["take", "a", "--jobs", "0"], standalone_mode=False)
-    assert isinstance(res.exception, UsageError)
+    assert isinstance(res.exception, CommandLineError)
 
 
 def test_help_lists_every_parameter_with_its_default_choices_and_environment() -> None:

@@ -79,3 +79,45 @@ def test_replays_on_a_local_cluster_are_the_local_ones(local_store: Path, campai
     for key in replays:
         a[key], b[key] = a[key].drop_columns(["seconds"]), b[key].drop_columns(["seconds"])
     assert differences(a, b) == []
+
+
+
+_DYING = """
+import os
+from workbench.app.runloop import run_each
+from workbench.core import ClusterError
+
+
+class Work:
+    def __call__(self, item):
+        if item == 1:
+            os._exit(1)  # the worker dies, as in an out-of-memory kill
+        return item
+
+
+def fault(item, err):
+    assert isinstance(err, ClusterError), err
+    print("fault", item, err)
+    return -1
+
+
+if __name__ == "__main__":
+    print("results", run_each([0, 1, 2], Work(), cluster="local:2", on_fault=fault))
+"""
+
+
+def test_a_task_whose_workers_keep_dying_is_that_items_failure_and_the_others_finish(tmp_path: Path) -> None:
+    """The scheduler gives a task whose worker died to a fresh worker until its allowed failures are
+    spent; then it is that item's ``on_fault`` (ingest: a FAILED line for that bag), and the other
+    items are done. (A script of its own: the work is a class of ``__main__``, sent by value.)"""
+    import subprocess
+    import sys
+
+    script = tmp_path / "dying.py"
+    script.write_text(_DYING)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, check=False,
+                          timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "results [0, -1, 2]" in done.stdout
+    [fault] = [line for line in done.stdout.splitlines() if line.startswith("fault")]
+    assert fault.startswith("fault 1 1: the Dask workers running it died")

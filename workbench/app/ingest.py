@@ -48,6 +48,7 @@ from workbench.app.runsink import (
 )
 from workbench.core import (
     BagError,
+    ClusterError,
     DecodeError,
     StoreError,
     UsageError,
@@ -438,8 +439,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
         splits = {bag: plan for bag in bags if side_by_side
                   and (plan := _SplitIngest.plan(bag, store_root, config, force, stack)) is not None}
         if not splits:
-            return run_each(bags, work, jobs=jobs, on_result=on_result, in_process=here, progress="ingest",
-                            describe=_describe, cluster=cluster, shared=store_root)
+            return run_each(bags, work, jobs=jobs, on_result=on_result, on_fault=_bag_fault, in_process=here,
+                            progress="ingest", describe=_describe, cluster=cluster, shared=store_root)
         tasks: list[Path | PartTask] = []
         for bag in bags:
             tasks.extend(splits[bag].tasks() if bag in splits else [bag])
@@ -456,8 +457,8 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
                 on_result(result)
 
         run_each(tasks, functools.partial(_task, whole=work), jobs=jobs, on_result=settled,
-                 in_process=functools.partial(_task, whole=here), progress="ingest", describe=_describe,
-                 cluster=cluster, shared=store_root)
+                 on_fault=_task_fault, in_process=functools.partial(_task, whole=here), progress="ingest",
+                 describe=_describe, cluster=cluster, shared=store_root)
         return results
 
 
@@ -474,6 +475,9 @@ class PartTask:
     directory: Path
     config: IngestConfig
     bag_bytes: int
+
+    def __str__(self) -> str:
+        return f"{self.path} (part {self.chunk_range.index + 1})"
 
 
 @dataclass(frozen=True)
@@ -497,6 +501,30 @@ class PartResult:
 
 def _task(task: Path | PartTask, whole: Callable[[Path], IngestResult]) -> IngestResult | PartResult:
     return ingest_part(task) if isinstance(task, PartTask) else whole(task)
+
+
+def _task_fault(task: Path | PartTask, err: BaseException) -> IngestResult | PartResult:
+    """The failure of a task that never returned: its worker died (a process pool broken by a killed
+    worker; Dask workers that kept dying on it, after the retries). That input fails (a part fails its
+    whole input, nothing of it is stored); the other inputs go on. Any other error is raised: bad input
+    is already each task's own failed result, and a store error stops the command."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if not isinstance(err, (BrokenProcessPool, ClusterError)):
+        raise err
+    reason = one_line(str(err)) if isinstance(err, ClusterError) else (  # that names the task already
+        f"{task}: the worker process reading it died (killed, or out of memory?); ingest it again")
+    if isinstance(task, PartTask):
+        return PartResult(task.path, task.chunk_range.index, task.directory, _Tally(), {}, (), True, 0.0,
+                          reason)
+    return IngestResult(task, "failed", None, reason)
+
+
+def _bag_fault(bag: Path, err: BaseException) -> IngestResult:
+    """:func:`_task_fault` of a whole-bag task."""
+    result = _task_fault(bag, err)
+    assert isinstance(result, IngestResult)
+    return result
 
 
 def _describe(result: IngestResult | PartResult) -> str:

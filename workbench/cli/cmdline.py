@@ -12,8 +12,9 @@ costs 0.2-0.25 s of every command's start-up (issue 18: the fixed start-up of ``
 0.4 s). argparse imports in about 10 ms, and a command's parser is built only when it runs (the root
 help needs only the docstrings).
 
-Usage errors (an unknown command or option, a bad or missing value) raise :class:`UsageError`: the
-usage line, a hint and ``Error: <reason>``, exit status 2.
+Usage errors (an unknown command or option, a bad or missing value) raise
+:class:`CommandLineError` (a :class:`~workbench.core.UsageError`): the usage line, a hint and
+``Error: <reason>``, exit status 2.
 """
 
 from __future__ import annotations
@@ -30,13 +31,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from workbench.core.errors import UsageError
+
 if TYPE_CHECKING:
     pass
 
-__all__ = ["Argument", "Command", "Exit", "Group", "Option", "Param", "UsageError", "echo"]
-
-EXIT_USAGE = 2
-
+__all__ = ["Argument", "Command", "CommandLineError", "Exit", "Group", "Option", "Param", "echo"]
 
 def echo(text: object = "", err: bool = False, nl: bool = True) -> None:
     """Print ``text`` (and a newline unless ``nl=False``) to standard output, or error with ``err``;
@@ -54,10 +54,9 @@ class Exit(Exception):  # noqa: N818 (the name says what it does, as click's and
         self.exit_code = code
 
 
-class UsageError(Exception):
-    """The command line itself is wrong: exit status 2, with the usage line and a hint."""
-
-    exit_code = EXIT_USAGE
+class CommandLineError(UsageError):
+    """The command line itself is wrong (an unknown command or option, a bad or missing value): exit
+    status 2, shown with the usage line and a hint."""
 
     def __init__(self, message: str, usage: str = "", prog: str = "") -> None:
         super().__init__(message)
@@ -175,11 +174,13 @@ class Param:
         except ValueError:
             if isinstance(base, type) and issubclass(base, enum.Enum):
                 choices = ", ".join(f"'{m.value}'" for m in base)
-                raise UsageError(f"Invalid value for '{opt}': '{value}' is not one of {choices}.") from None
+                raise CommandLineError(f"Invalid value for '{opt}': '{value}' is not one of {choices}.") \
+                    from None
             kind = "integer" if base is int else "number"
-            raise UsageError(f"Invalid value for '{opt}': '{value}' is not a valid {kind}.") from None
+            raise CommandLineError(f"Invalid value for '{opt}': '{value}' is not a valid {kind}.") from None
         if self.info.min is not None and number < self.info.min:
-            raise UsageError(f"Invalid value for '{opt}': {value} is not in the range x>={self.info.min:g}.")
+            raise CommandLineError(f"Invalid value for '{opt}': {value} is not in the range "
+                                   f"x>={self.info.min:g}.")
         return number
 
 
@@ -234,7 +235,7 @@ def _first_line(doc: str | None) -> str:
 
 
 class _Parser:
-    """The argparse parser of one command; usage errors become :class:`UsageError`."""
+    """The argparse parser of one command; usage errors become :class:`CommandLineError`."""
 
     def __init__(self, prog: str, help_text: str, params: Sequence[Param]) -> None:
         import argparse
@@ -250,7 +251,7 @@ class _Parser:
 
         class Parser(argparse.ArgumentParser):
             def error(self, message: str) -> typing.NoReturn:
-                raise UsageError(_reword(message), self.format_usage(), prog)
+                raise CommandLineError(_reword(message), self.format_usage(), prog)
 
         self.prog = prog
         positional = [p.metavar if p.required else f"[{p.metavar}]" for p in params if p.kind == "argument"]
@@ -293,9 +294,10 @@ class _Parser:
         if extra:
             unknown = [a for a in extra if a.startswith("-") and a != "-"]
             if unknown:
-                raise UsageError(f"No such option: {unknown[0]}{_did_you_mean(unknown[0], self._options())}",
+                hint = _did_you_mean(unknown[0], self._options())
+                raise CommandLineError(f"No such option: {unknown[0]}{hint}",
                                  self.usage(), self.prog)
-            raise UsageError(f"Got unexpected extra argument{'s' if len(extra) > 1 else ''} "
+            raise CommandLineError(f"Got unexpected extra argument{'s' if len(extra) > 1 else ''} "
                              f"({' '.join(extra)})", self.usage(), self.prog)
         return {k: v for k, v in vars(ns).items() if k != "_help"}
 
@@ -361,7 +363,7 @@ class Command:
         parsed = parser.parse(args)
         try:
             kwargs = self._values(parsed, parser, prog)
-        except UsageError as exc:
+        except CommandLineError as exc:
             if not exc.usage:
                 exc.usage, exc.prog = parser.usage(), prog
             raise
@@ -385,7 +387,7 @@ class Command:
                     one = p.convert(os.environ[env], opt)
                     value = [one] if p.multiple else one
                 elif p.required:
-                    raise UsageError(f"Missing option '{p.key}'.", parser.usage(), prog)
+                    raise CommandLineError(f"Missing option '{p.key}'.", parser.usage(), prog)
                 else:
                     value = p.default
             elif not p.is_flag:
@@ -469,7 +471,7 @@ class Group:
                 echo(self.format_help(prog), nl=False)
                 return 0
             if opt not in flags:
-                raise UsageError(f"No such option: {opt}{_did_you_mean(opt, [*flags, '--help'])}",
+                raise CommandLineError(f"No such option: {opt}{_did_you_mean(opt, [*flags, '--help'])}",
                                  usage, prog)
             param = flags[opt]
             values[param.name] = opt == param.decls[0]
@@ -482,10 +484,10 @@ class Group:
             if self.no_args_is_help:
                 echo(self.format_help(prog), nl=False)
                 return 0
-            raise UsageError("Missing command.", usage, prog)
+            raise CommandLineError("Missing command.", usage, prog)
         name, rest = args[0], args[1:]
         sub = self.commands.get(name)
         if sub is None:
             hint = _did_you_mean(name, list(self.commands))
-            raise UsageError(f"No such command '{name}'.{hint}", usage, prog)
+            raise CommandLineError(f"No such command '{name}'.{hint}", usage, prog)
         return sub.run(rest, f"{prog} {name}")

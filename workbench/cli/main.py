@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Annotated
 
 from workbench import __version__
-from workbench.cli.cmdline import Argument, Exit, Group, Option, UsageError, echo
+from workbench.cli.cmdline import Argument, CommandLineError, Exit, Group, Option, echo
 from workbench.cli.common import (
     DEFAULT_STORE,
     EXIT_OK,
@@ -312,7 +312,7 @@ def main(argv: list[str] | None = None) -> None:
         rv = app.run(args, prog="workbench")
     except Exit as exc:
         code = exc.exit_code
-    except UsageError as exc:
+    except CommandLineError as exc:
         if show_traceback:
             raise
         exc.show()

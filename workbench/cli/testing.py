@@ -7,7 +7,7 @@ import io
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from workbench.cli.cmdline import Exit, UsageError
+from workbench.cli.cmdline import CommandLineError, Exit
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -58,7 +58,7 @@ class CliRunner:
                 code = rv if isinstance(rv, int) else 0
             except Exit as exc:
                 code = exc.exit_code
-            except UsageError as exc:
+            except CommandLineError as exc:
                 exc.show()
                 code, exception = exc.exit_code, None if standalone_mode else exc
             except Exception as exc:
