@@ -9,30 +9,31 @@ them (:func:`die_with_parent`), so a killed command leaves no orphans behind.
 
 from __future__ import annotations
 
-import ctypes
-import multiprocessing
 import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Literal, TypeVar
 
 from workbench.app.faults import RUN_FAULTS
 from workbench.core.progress import task
 
-__all__ = ["WORKER_FAULTS", "die_with_parent", "run_each"]
+__all__ = ["die_with_parent", "run_each", "worker_faults"]
 
 T = TypeVar("T")
 R = TypeVar("R")
 
-WORKER_FAULTS: tuple[type[Exception], ...] = (*RUN_FAULTS, BrokenProcessPool)
-"""What one item's work may raise and still be only that item's failure (a worker that died breaks
-the pool: the items it had are failed, not the command)."""
+
+def worker_faults() -> tuple[type[Exception], ...]:
+    """What one item's work may raise and still be only that item's failure: :data:`RUN_FAULTS`, and
+    ``BrokenProcessPool`` (a worker that died breaks the pool: the items it had are failed, not the
+    command) once a process pool has been imported. Only a pool raises it, and importing one
+    (multiprocessing) costs some 8 ms of a command that runs in one process."""
+    pool = sys.modules.get("concurrent.futures.process")
+    return RUN_FAULTS if pool is None else (*RUN_FAULTS, pool.BrokenProcessPool)
 
 StartMethod = Literal["fork", "spawn", "forkserver"]
 
@@ -50,7 +51,7 @@ def run_each(items: Sequence[T], work: Callable[[T], R], *, jobs: int = 1,
     a pool worker must not start).
 
     Results are in item order; ``on_result`` sees each as it is ready (in order). With ``on_fault``
-    an error of :data:`WORKER_FAULTS` becomes ``on_fault(item, err)``; without, it propagates.
+    an error of :func:`worker_faults` becomes ``on_fault(item, err)``; without, it propagates.
     ``work`` must be picklable for a pool (a module-level function or a ``functools.partial`` of
     one); ``start_method`` picks the pool's (``spawn`` for libraries that do not survive a fork).
     ``progress`` names the work for the progress listener (:mod:`workbench.core.progress`), which
@@ -85,7 +86,7 @@ def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
         else:
             try:
                 res = get()
-            except WORKER_FAULTS as err:
+            except worker_faults() as err:
                 res = on_fault(item, err)
         results.append(res)
         if on_result is not None:
@@ -103,6 +104,9 @@ def _run_each(items: Sequence[T], work: Callable[[T], R], jobs: int,
         for item in items:
             settle(item, lambda item=item: here(item))  # type: ignore[misc]
         return results
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     context = multiprocessing.get_context(start_method) if start_method else None
     with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=die_with_parent,
                              initargs=(os.getpid(),)) as pool:
@@ -130,6 +134,8 @@ def die_with_parent(main_pid: int) -> None:
     """
     parent = os.getppid()
     if sys.platform.startswith("linux"):
+        import ctypes
+
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
