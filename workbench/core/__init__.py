@@ -8,7 +8,7 @@ from workbench.core.config import (
     load_config,
     read_config_file,
 )
-from workbench.core.deps import deferred, require
+from workbench.core.deps import DeferredMapping, deferred, require
 from workbench.core.errors import (
     AnalysisError,
     BagError,
@@ -37,6 +37,7 @@ __all__ = [
     "ClusterError",
     "ConfigError",
     "DecodeError",
+    "DeferredMapping",
     "FeatureError",
     "Interval",
     "LabelError",

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from types import ModuleType
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from workbench.core.errors import WorkbenchError
 
-__all__ = ["deferred", "require"]
+__all__ = ["DeferredMapping", "deferred", "require"]
+
+K = TypeVar("K")
+V = TypeVar("V")
 
 
 def require(module: str, purpose: str) -> ModuleType:
@@ -36,3 +39,30 @@ def deferred(module: str, name: str) -> Callable[..., Any]:
     call.__name__ = call.__qualname__ = name
     call.__doc__ = f"{module}.{name}, imported when first called."
     return call
+
+
+class DeferredMapping(Mapping[K, V], Generic[K, V]):
+    """A read-only mapping whose values are ``module.name`` objects (``"module:name"`` strings),
+    each imported on its first lookup: a mapping of implementations (bag readers by format) whose
+    modules a run that uses one of them need not all load. Callers type it with the values'
+    real type (``READERS: Mapping[BagFormat, type[BagReader]] = DeferredMapping({...})``)."""
+
+    def __init__(self, homes: Mapping[K, str]) -> None:
+        self._homes = dict(homes)
+
+    def __getitem__(self, key: K) -> V:
+        module, _, name = self._homes[key].partition(":")
+        value: V = getattr(importlib.import_module(module), name)
+        return value
+
+    def __contains__(self, key: object) -> bool:  # without importing (Mapping's looks the value up)
+        return key in self._homes
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._homes)
+
+    def __len__(self) -> int:
+        return len(self._homes)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self._homes!r})"

@@ -2,23 +2,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
+from workbench.core.deps import DeferredMapping
 from workbench.io.reader import BagReader
-from workbench.io.ros1 import Ros1Reader
-from workbench.io.rosbag2 import McapReader, Rosbag2Reader
 from workbench.io.sniff import sniff_format
 from workbench.io.types import BagFormat
 
 __all__ = ["READERS", "open_bag"]
 
-READERS: dict[BagFormat, type[BagReader]] = {
-    "ros1": Ros1Reader,
-    "ros2-sqlite3": Rosbag2Reader,
-    "ros2-mcap": Rosbag2Reader,
-    "mcap": McapReader,
-}
-"""Bag format -> reader class."""
+READERS: Mapping[BagFormat, type[BagReader]] = DeferredMapping({
+    "ros1": "workbench.io.ros1:Ros1Reader",
+    "ros2-sqlite3": "workbench.io.rosbag2:Rosbag2Reader",
+    "ros2-mcap": "workbench.io.rosbag2:Rosbag2Reader",
+    "mcap": "workbench.io.rosbag2:McapReader",
+})
+"""Bag format -> reader class (each reader's module is imported when a bag of its format is opened:
+an MCAP ingest loads neither the ROS 1 reader nor SQLite storage)."""
 
 
 def open_bag(path: Path) -> BagReader:

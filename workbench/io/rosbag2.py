@@ -22,27 +22,32 @@ to warn. When metadata and storage disagree, the bag is still read and the healt
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import zstandard
 
+from workbench.core.deps import DeferredMapping
 from workbench.core.errors import BagError
 from workbench.io.compression import ZSTD_MAGIC, zstd_decompress
-from workbench.io.db3 import Sqlite3Storage
-from workbench.io.mcapfile import McapStorage
-from workbench.io.metadata import KNOWN_VERSIONS, Rosbag2Metadata, read_metadata
 from workbench.io.reader import BagReader
 from workbench.io.sniff import MCAP_MAGIC, SQLITE_MAGIC, has_bag_magic, read_head
 from workbench.io.storage import StorageFile, StorageTopic
 from workbench.io.timeline import Segment
 from workbench.io.types import BagFormat, BagSummary, Connection, RawMessage
 
+if TYPE_CHECKING:
+    from workbench.io.metadata import Rosbag2Metadata
+
 __all__ = ["STORAGES", "McapReader", "Rosbag2Reader"]
 
-STORAGES: dict[str, type[StorageFile]] = {"sqlite3": Sqlite3Storage, "mcap": McapStorage}
-"""Storage kind -> storage file class."""
+STORAGES: Mapping[str, type[StorageFile]] = DeferredMapping({
+    "sqlite3": "workbench.io.db3:Sqlite3Storage",
+    "mcap": "workbench.io.mcapfile:McapStorage",
+})
+"""Storage kind -> storage file class (its module imported when a file of that kind is opened)."""
 
 _MAGICS = ((SQLITE_MAGIC, "sqlite3"), (MCAP_MAGIC, "mcap"))
 _FORMATS: dict[str, BagFormat] = {"sqlite3": "ros2-sqlite3", "mcap": "ros2-mcap"}
@@ -108,6 +113,8 @@ class Rosbag2Reader(BagReader):
     def _open(self) -> None:
         meta: Rosbag2Metadata | None = None
         if self.path.is_dir():
+            from workbench.io.metadata import KNOWN_VERSIONS, read_metadata  # bag directories only
+
             meta_path = self.path / "metadata.yaml"
             if not meta_path.is_file():
                 msg = f"{self.path}: directory without metadata.yaml is not a rosbag2 bag"

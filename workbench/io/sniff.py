@@ -18,7 +18,6 @@ from pathlib import Path
 
 from workbench.core.errors import BagError
 from workbench.io.compression import ZSTD_MAGIC
-from workbench.io.metadata import read_metadata
 from workbench.io.types import BagFormat
 
 __all__ = [
@@ -104,6 +103,8 @@ def _file_format(path: Path) -> BagFormat:
 
 
 def _directory_format(path: Path) -> BagFormat:
+    from workbench.io.metadata import read_metadata  # bag directories only
+
     meta_path = path / "metadata.yaml"
     if not meta_path.is_file():
         msg = f"{path}: directory without metadata.yaml is not a rosbag2 bag; open its storage files instead"
