@@ -18,6 +18,9 @@ NOT_IMPORTED = (
     "importlib.metadata", "email",  # package versions come from the dist-info directories
     "multiprocessing", "concurrent.futures.process",  # one bag, one process: no pool
     "workbench.io.ros1", "workbench.io.db3", "workbench.io.metadata",  # other formats' readers
+    # the store's parts an ingest does not use: labels, models, evaluations, checks, queries, CSV export
+    "workbench.store.labels", "workbench.store.models", "workbench.store.evaluations",
+    "workbench.store.check", "workbench.store.views", "workbench.store.runs", "pyarrow.csv",
 )
 
 _RUN = """

@@ -32,59 +32,111 @@ Runs are named by id, unique id prefix, bag name or path through one resolver
     store.query("SELECT n.name, r.health FROM runs r JOIN run_names n USING (run_id)")
 """
 
-from workbench.store.atomic import (
-    atomic_path,
-    write_bytes_atomic,
-    write_json_atomic,
-    write_parquet_atomic,
-    write_pickle_atomic,
-    write_text_atomic,
-)
-from workbench.store.batch import ColumnData, TableData
-from workbench.store.check import Problem, StoreCheck, set_aside, verify_store
-from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
-from workbench.store.inputs import InputKey
-from workbench.store.labels import (
-    LABEL_FIELDS,
-    LABELS_SCHEMA_VERSION,
-    Label,
-    LabelChange,
-    LabelEvent,
-    LabelField,
-    LabelLog,
-    LabelValue,
-    WriteResult,
-    label_view_schema,
-    labels_document,
-)
-from workbench.store.layout import STORE_FILE
-from workbench.store.models import MODELS_TABLE, ModelEntry, ModelNameError, ModelRegistry
-from workbench.store.runs import (
-    BAG_SUFFIXES,
-    MIN_PREFIX,
-    SHORT_ID_LENGTH,
-    AmbiguousRunError,
-    RunName,
-    RunNameError,
-    RunNotFoundError,
-    bag_name,
-    bag_stem,
-    resolve_run,
-    resolve_runs,
-    short_id,
-)
-from workbench.store.schemas import (
-    STORE_SCHEMA_VERSION,
-    TABLES,
-    Column,
-    Scope,
-    TableSchema,
-    tables_in_scope,
-    write_schema_files,
-)
-from workbench.store.store import ExportFormat, Store
-from workbench.store.views import RUN_NAMES_VIEW, QueryRefusedError, check_read_only, sql_list, sql_string
-from workbench.store.writer import PartWriter, RunWriter
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from workbench.store.atomic import (
+        atomic_path,
+        write_bytes_atomic,
+        write_json_atomic,
+        write_parquet_atomic,
+        write_pickle_atomic,
+        write_text_atomic,
+    )
+    from workbench.store.batch import ColumnData, TableData
+    from workbench.store.check import Problem, StoreCheck, set_aside, verify_store
+    from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
+    from workbench.store.inputs import InputKey
+    from workbench.store.labels import (
+        LABEL_FIELDS,
+        LABELS_SCHEMA_VERSION,
+        Label,
+        LabelChange,
+        LabelEvent,
+        LabelField,
+        LabelLog,
+        LabelValue,
+        WriteResult,
+        label_view_schema,
+        labels_document,
+    )
+    from workbench.store.layout import STORE_FILE
+    from workbench.store.models import MODELS_TABLE, ModelEntry, ModelNameError, ModelRegistry
+    from workbench.store.runs import (
+        BAG_SUFFIXES,
+        MIN_PREFIX,
+        SHORT_ID_LENGTH,
+        AmbiguousRunError,
+        RunName,
+        RunNameError,
+        RunNotFoundError,
+        bag_name,
+        bag_stem,
+        resolve_run,
+        resolve_runs,
+        short_id,
+    )
+    from workbench.store.schemas import (
+        STORE_SCHEMA_VERSION,
+        TABLES,
+        Column,
+        Scope,
+        TableSchema,
+        tables_in_scope,
+        write_schema_files,
+    )
+    from workbench.store.store import ExportFormat, Store
+    from workbench.store.views import RUN_NAMES_VIEW, QueryRefusedError, check_read_only, sql_list, sql_string
+    from workbench.store.writer import PartWriter, RunWriter
+
+_SUBMODULES: dict[str, tuple[str, ...]] = {
+    "atomic": (
+        "atomic_path", "write_bytes_atomic", "write_json_atomic", "write_parquet_atomic",
+        "write_pickle_atomic", "write_text_atomic",
+    ),
+    "batch": ("ColumnData", "TableData"),
+    "check": ("Problem", "StoreCheck", "set_aside", "verify_store"),
+    "evaluations": ("EVALUATIONS_TABLE", "EvaluationLog"),
+    "inputs": ("InputKey",),
+    "labels": (
+        "LABEL_FIELDS", "LABELS_SCHEMA_VERSION", "Label", "LabelChange", "LabelEvent", "LabelField",
+        "LabelLog", "LabelValue", "WriteResult", "label_view_schema", "labels_document",
+    ),
+    "layout": ("STORE_FILE",),
+    "models": ("MODELS_TABLE", "ModelEntry", "ModelNameError", "ModelRegistry"),
+    "runs": (
+        "BAG_SUFFIXES", "MIN_PREFIX", "SHORT_ID_LENGTH", "AmbiguousRunError", "RunName", "RunNameError",
+        "RunNotFoundError", "bag_name", "bag_stem", "resolve_run", "resolve_runs", "short_id",
+    ),
+    "schemas": (
+        "STORE_SCHEMA_VERSION", "TABLES", "Column", "Scope", "TableSchema", "tables_in_scope",
+        "write_schema_files",
+    ),
+    "store": ("ExportFormat", "Store"),
+    "views": ("RUN_NAMES_VIEW", "QueryRefusedError", "check_read_only", "sql_list", "sql_string"),
+    "writer": ("PartWriter", "RunWriter"),
+}
+"""Each public name's submodule: ``workbench.store`` imports a submodule when one of its names is
+first used, so that ``from workbench.store import Store`` (ingest) leaves the label database, the model
+registry, the store check and the query views out until they are used."""
+
+_HOME = {name: module for module, names in _SUBMODULES.items() for name in names}
+
+
+def __getattr__(name: str) -> Any:
+    module = _HOME.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_HOME])
+
 
 __all__ = [
     "BAG_SUFFIXES",

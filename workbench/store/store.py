@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import tempfile
@@ -12,31 +13,23 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 import pyarrow as pa
-import pyarrow.csv as pcsv
 import pyarrow.parquet as pq
 
 from workbench.core.errors import StoreError
 from workbench.store import layout
 from workbench.store.atomic import atomic_path, fsync_dir, remove_tree, write_json_atomic
-from workbench.store.evaluations import EVALUATIONS_TABLE, EvaluationLog
 from workbench.store.inputs import InputCache, InputKey
-from workbench.store.labels import LabelLog
 from workbench.store.lock import FileLock
-from workbench.store.models import ModelRegistry
-from workbench.store.runs import RunName, resolve_runs
 from workbench.store.schemas import STORE_SCHEMA_VERSION, TABLES, TableSchema
-from workbench.store.views import (
-    QueryRefusedError,
-    check_read_only,
-    create_views,
-    lock_down,
-    register_labels,
-    sql_string,
-)
 from workbench.store.writer import RunWriter, recover_unit
 
 if TYPE_CHECKING:
     import duckdb
+
+    from workbench.store.evaluations import EvaluationLog
+    from workbench.store.labels import LabelLog
+    from workbench.store.models import ModelRegistry
+    from workbench.store.runs import RunName
 
 __all__ = ["STORE_FORMAT", "ExportFormat", "Store"]
 
@@ -86,12 +79,30 @@ class Store:
         self.readonly = readonly
         self._inputs = InputCache(layout.inputs_db(root), readonly=readonly)
         self._snapshot: duckdb.DuckDBPyConnection | None = None
-        self.labels = LabelLog(layout.labels_db(root), readonly=readonly)
+
+    # The label log, the model registry and the evaluations are made (and their modules imported) on
+    # first use: an ingest uses none of them. Making one touches no file.
+
+    @functools.cached_property
+    def labels(self) -> LabelLog:
         """The label event log (``labels.sqlite``); its current labels are the ``labels`` view."""
-        self.models = ModelRegistry(root, readonly=readonly)
+        from workbench.store.labels import LabelLog
+
+        return LabelLog(layout.labels_db(self.root), readonly=self.readonly)
+
+    @functools.cached_property
+    def models(self) -> ModelRegistry:
         """The model registry (``models/``); its rows are the ``models`` table."""
-        self.evaluations = EvaluationLog(root, readonly=readonly)
+        from workbench.store.models import ModelRegistry
+
+        return ModelRegistry(self.root, readonly=self.readonly)
+
+    @functools.cached_property
+    def evaluations(self) -> EvaluationLog:
         """Models scored on the store's runs (``evaluations/``); its rows are the ``evaluations`` table."""
+        from workbench.store.evaluations import EvaluationLog
+
+        return EvaluationLog(self.root, readonly=self.readonly)
 
     # -- opening ---------------------------------------------------------------------------------
 
@@ -230,6 +241,8 @@ class Store:
 
     def run_names(self) -> list[RunName]:
         """Every committed run's id and bag path (``runs.source_path``), by run id."""
+        from workbench.store.runs import RunName
+
         data = self.table("runs").select(["run_id", "source_path"]).to_pylist()
         return sorted((RunName(str(r["run_id"]), str(r["source_path"])) for r in data),
                       key=lambda r: r.run_id)
@@ -245,6 +258,8 @@ class Store:
         known = set(self.run_ids())
         if all(n in known for n in wanted):  # plain run ids: no need to read the runs table
             return list(dict.fromkeys(wanted))
+        from workbench.store.runs import resolve_runs
+
         return resolve_runs(wanted, self.run_names(), where=f"the store at {self.root}")
 
     def resolve_run(self, name: str) -> str:
@@ -337,6 +352,8 @@ class Store:
         if schema.scope == "store":
             if run_ids is not None:
                 raise StoreError(f"table {name!r} is not kept per run: read or export it without runs")
+            from workbench.store.evaluations import EVALUATIONS_TABLE
+
             return self.evaluations.table() if name == EVALUATIONS_TABLE else self.models.table()
         parts = [t for rid, key in self._units(schema, run_ids, scope_key)
                  if (t := self._read_unit(schema, rid, key)) is not None]
@@ -353,6 +370,8 @@ class Store:
         database or extension, and its settings cannot be changed. It can still register Arrow tables and make
         temporary views. ``allow_write`` leaves DuckDB's full access on (nothing protects the store)."""
         import duckdb  # heavy: kept out of 'workbench --help'
+
+        from workbench.store.views import create_views, lock_down, register_labels
 
         con = duckdb.connect(":memory:")
         try:
@@ -396,6 +415,8 @@ class Store:
         the store's files."""
         import duckdb
 
+        from workbench.store.views import QueryRefusedError, check_read_only
+
         shared = self._snapshot if not allow_write else None
         con = shared if shared is not None else self.connect(allow_write=allow_write)
         try:
@@ -432,6 +453,8 @@ class Store:
                 if fmt == "parquet":
                     pq.write_table(data, tmp, compression="zstd")
                 elif fmt == "csv":
+                    import pyarrow.csv as pcsv
+
                     pcsv.write_csv(_csv_ready(data), tmp)
                 else:
                     _write_json(data, tmp)
@@ -553,6 +576,8 @@ def _csv_ready(data: pa.Table) -> pa.Table:
 def _write_json(data: pa.Table, path: Path) -> None:
     """One JSON array of row objects, written by DuckDB (fast); NaN and infinities become null."""
     import duckdb
+
+    from workbench.store.views import sql_string
 
     cols = []
     for f in data.schema:
