@@ -17,6 +17,7 @@ from factories import make_clouds, make_wrenches, write_bag
 NOT_IMPORTED = (
     "importlib.metadata", "email",  # package versions come from the dist-info directories
     "multiprocessing", "concurrent.futures.process",  # one bag, one process: no pool
+    "tomllib",  # no config file given
     "workbench.io.ros1", "workbench.io.db3", "workbench.io.metadata",  # other formats' readers
     # the store's parts an ingest does not use: labels, models, evaluations, checks, queries, CSV export
     "workbench.store.labels", "workbench.store.models", "workbench.store.evaluations",

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import tomllib
 import types
 import typing
 from collections.abc import Mapping
@@ -34,6 +33,8 @@ SECTIONS: tuple[str, ...] = ("ingest", "frames", "features", "push", "dataset", 
 def read_config_file(path: Path) -> dict[str, Any]:
     """The sections of a TOML config file; :class:`ConfigError` (one line naming the file) when it is
     missing, unreadable, not TOML, or has a section no use case reads."""
+    import tomllib  # 5 ms on import: only when a file is read
+
     try:
         with Path(path).open("rb") as fh:
             data = tomllib.load(fh)
