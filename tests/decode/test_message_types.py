@@ -287,7 +287,8 @@ def test_every_message_of_real_bags_with_custom_types_deserialises(
 
 
 @pytest.mark.parametrize(("encoding", "base"), [("cdr", Stores.ROS2_HUMBLE), ("ros1", Stores.ROS1_NOETIC)])
-@pytest.mark.parametrize("msgtype", ["geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped"])
+@pytest.mark.parametrize("msgtype", ["geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/PoseStamped",
+                                     "sensor_msgs/msg/PointCloud2"])
 def test_written_out_layouts_of_the_fast_path_types_are_the_default_stores(
     encoding: str, base: Stores, msgtype: str
 ) -> None:

@@ -377,21 +377,31 @@ def _node_layout(store: Typestore, desc: Any, depth: int) -> Any:
 
 def _stamped_layouts() -> dict[tuple[str, str], Layout]:
     """The default stores' layouts of the stamped types that decoders parse bytes of directly
-    (WrenchStamped, PoseStamped), written out so that checking a bag against them needs no default
-    store (a test compares them with the stores')."""
-    def floats(*names: str) -> Any:
-        return ("msg", tuple((n, ("base", "float64", 0)) for n in names))
+    (WrenchStamped, PoseStamped, PointCloud2), written out so that checking a bag against them needs
+    no default store (a test compares them with the stores')."""
+    def base(name: str, kind: str) -> Any:
+        return (name, ("base", kind, 0))
 
-    stamp = ("stamp", ("msg", (("sec", ("base", "int32", 0)), ("nanosec", ("base", "uint32", 0)))))
-    frame = ("frame_id", ("base", "string", 0))
-    headers = {"cdr": (stamp, frame), "ros1": (("seq", ("base", "uint32", 0)), stamp, frame)}
+    def floats(*names: str) -> Any:
+        return ("msg", tuple(base(n, "float64") for n in names))
+
+    stamp = ("stamp", ("msg", (base("sec", "int32"), base("nanosec", "uint32"))))
+    frame = base("frame_id", "string")
+    headers = {"cdr": (stamp, frame), "ros1": (base("seq", "uint32"), stamp, frame)}
+    point_field = ("msg", (base("name", "string"), base("offset", "uint32"), base("datatype", "uint8"),
+                           base("count", "uint32")))
     bodies = {
-        "geometry_msgs/msg/WrenchStamped": ("wrench", ("msg", (("force", floats("x", "y", "z")),
-                                                               ("torque", floats("x", "y", "z"))))),
-        "geometry_msgs/msg/PoseStamped": ("pose", ("msg", (("position", floats("x", "y", "z")),
-                                                           ("orientation", floats("x", "y", "z", "w"))))),
+        "geometry_msgs/msg/WrenchStamped": (("wrench", ("msg", (("force", floats("x", "y", "z")),
+                                                                ("torque", floats("x", "y", "z"))))),),
+        "geometry_msgs/msg/PoseStamped": (("pose", ("msg", (("position", floats("x", "y", "z")),
+                                                            ("orientation", floats("x", "y", "z", "w"))))),),
+        "sensor_msgs/msg/PointCloud2": (
+            base("height", "uint32"), base("width", "uint32"), ("fields", ("sequence", 0, point_field)),
+            base("is_bigendian", "bool"), base("point_step", "uint32"), base("row_step", "uint32"),
+            ("data", ("sequence", 0, ("base", "uint8", 0))), base("is_dense", "bool"),
+        ),
     }
-    return {(enc, msgtype): (("header", ("msg", header)), body)
+    return {(enc, msgtype): (("header", ("msg", header)), *body)
             for enc, header in headers.items() for msgtype, body in bodies.items()}
 
 

@@ -19,6 +19,7 @@ import numpy.typing as npt
 from workbench.core.errors import DecodeError
 from workbench.decode.message_types import MessageTypes
 from workbench.decode.records import PointCloud
+from workbench.decode.wire import CloudWire, parse_pointcloud2_cdr
 from workbench.io.types import RawMessage
 
 __all__ = [
@@ -406,20 +407,38 @@ def pointcloud_from_ros(msg: Any, *, extra_fields: bool = True) -> PointCloud:
     )
 
 
+def _pointcloud_from_wire(wire: CloudWire, message: memoryview | bytes, *, extra_fields: bool) -> PointCloud:
+    """:func:`pointcloud_from_ros` of the message :func:`parse_pointcloud2_cdr` read as ``wire``."""
+    data = np.frombuffer(message, dtype=np.uint8, count=wire.data_size, offset=wire.data_offset)
+    if not message[1]:  # big-endian: rosbags hands over a swapped copy (bytes swap to themselves)
+        data = data.byteswap()
+    return pointcloud_from_buffer(
+        [PointFieldSpec(*f) for f in wire.fields], data, width=wire.width, height=wire.height,
+        point_step=wire.point_step, row_step=wire.row_step, is_bigendian=wire.is_bigendian,
+        header_stamp_ns=wire.header_stamp_ns, frame_id=wire.frame_id, extra_fields=extra_fields,
+        is_dense=wire.is_dense)
+
+
 def decode_pointcloud2(msg: RawMessage, types: MessageTypes, *, extra_fields: bool = True) -> PointCloud:
     """Decode one raw ``sensor_msgs/msg/PointCloud2`` message (see :func:`pointcloud_from_buffer`).
 
     ``extra_fields=False`` decodes xyz only (cheaper when intensity and colour are not needed).
 
-    The message is deserialised by rosbags (handed a memoryview, so the point buffer is not
-    copied); a direct wire reader was measured slower (14 us against 9 us per message header).
+    A CDR message of a connection with the standard layout is read by
+    :func:`~workbench.decode.wire.parse_pointcloud2_cdr` (as fast per message as rosbags, and without
+    the 15 ms of generating rosbags' deserialiser at the first cloud of a process); others, and bytes
+    that reader refuses, are deserialised by rosbags. Either way the point buffer is not copied.
     DecodeError messages name the topic.
     """
     conn = msg.connection
     if conn.msgtype != POINTCLOUD2:
         raise DecodeError(f"topic {conn.topic!r}: expected {POINTCLOUD2}, got {conn.msgtype}")
-    ros = types.deserialize(msg)
+    wire = parse_pointcloud2_cdr(msg.data) if conn.encoding == "cdr" and types.has_layout(conn, POINTCLOUD2) \
+        else None
+    ros = types.deserialize(msg) if wire is None else None
     try:
+        if wire is not None:
+            return _pointcloud_from_wire(wire, msg.data, extra_fields=extra_fields)
         return pointcloud_from_ros(ros, extra_fields=extra_fields)
     except DecodeError as err:
         raise DecodeError(f"topic {conn.topic!r} at {msg.log_time_ns} ns: {err}") from err
