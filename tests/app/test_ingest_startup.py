@@ -18,6 +18,7 @@ NOT_IMPORTED = (
     "importlib.metadata", "email",  # package versions come from the dist-info directories
     "multiprocessing", "concurrent.futures.process",  # one bag, one process: no pool
     "tomllib",  # no config file given
+    "numpy.ma",  # 20 ms on first use: the store wraps plain numpy columns without pa.array
     "workbench.io.ros1", "workbench.io.db3", "workbench.io.metadata",  # other formats' readers
     # the store's parts an ingest does not use: labels, models, evaluations, checks, queries, CSV export
     "workbench.store.labels", "workbench.store.models", "workbench.store.evaluations",

@@ -76,6 +76,15 @@ def test_numpy_dtypes_are_cast_to_the_schema_types_and_nan_is_null_where_nulls_a
     assert got.column("width").to_pylist() == [4, 4, 4]
 
 
+def test_the_masked_values_of_a_masked_array_are_stored_as_nulls(store, rows):
+    given, _ = rows("frames", 3)
+    given["x_min"] = np.ma.array([0.5, 2.0, 0.25], mask=[False, True, False])
+    with store.begin_run("run-a") as writer:
+        writer.append("frames", given)
+        writer.commit()
+    assert store.table("frames").column("x_min").to_pylist() == [0.5, None, 0.25]
+
+
 def test_nan_stays_nan_where_nulls_are_not_allowed(store):
     with store.begin_run("run-a") as writer:
         writer.append("wrench", wrench(2, fx=np.array([np.nan, 1.0])))

@@ -53,6 +53,28 @@ def _length(value: object) -> int:
     return len(value)  # type: ignore[arg-type]
 
 
+def _plain_array(value: np.ndarray[Any, np.dtype[Any]], target: pa.DataType, from_pandas: bool
+                 ) -> pa.Array | None:
+    """``pa.array(value, type=target, from_pandas=from_pandas)`` for a plain numpy array of exactly
+    the target's integer or floating-point type holding no NaN where NaN would become null: its
+    values as the one buffer of an Arrow array (a view of ``value``, or of a contiguous copy of a
+    strided one). ``pa.array`` on any numpy array imports numpy.ma (about 20 ms on first use, to
+    test for a masked array); ``None`` for everything else, which ``pa.array`` converts."""
+    if type(value) is not np.ndarray or not value.dtype.isnative or value.dtype.kind not in _PLAIN_KINDS:
+        return None
+    if not (pa.types.is_integer(target) or pa.types.is_float32(target) or pa.types.is_float64(target)):
+        return None
+    if value.dtype != np.dtype(target.to_pandas_dtype()):
+        return None
+    if from_pandas and value.dtype.kind == "f" and np.isnan(value).any():
+        return None
+    data = np.ascontiguousarray(value)
+    return pa.Array.from_buffers(target, data.shape[0], [None, pa.py_buffer(data)])
+
+
+_PLAIN_KINDS = frozenset("iuf")
+
+
 def _convert(table: TableSchema, col: Column, value: object, n: int) -> pa.ChunkedArray:
     target = col.type
     where = f"table {table.name!r}: column {col.name!r}"
@@ -73,7 +95,10 @@ def _convert(table: TableSchema, col: Column, value: object, n: int) -> pa.Chunk
             if value.ndim != 1:
                 raise StoreError(f"{where}: expected a 1-D array; got shape {value.shape}")
             from_pandas = col.nullable and pa.types.is_floating(target)
-            if isinstance(value, np.ma.MaskedArray):
+            plain = _plain_array(value, target, from_pandas)
+            if plain is not None:
+                arr = plain
+            elif isinstance(value, np.ma.MaskedArray):
                 mask = np.ma.getmaskarray(value)
                 arr = pa.array(np.ma.getdata(value), type=target, mask=mask, from_pandas=from_pandas)
             else:
