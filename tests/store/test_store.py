@@ -343,6 +343,24 @@ def test_the_input_cache_is_safe_with_concurrent_writers(store):
         assert con.execute("SELECT count(*) FROM inputs").fetchone() == (100,)
 
 
+def test_a_new_input_cache_gets_its_table_in_the_commit_of_its_first_entry(tmp_path, monkeypatch):
+    from workbench.store.inputs import InputCache
+
+    statements: list[str] = []
+    connect = InputCache._connect
+
+    def traced(self: InputCache) -> sqlite3.Connection:
+        con = connect(self)
+        con.set_trace_callback(statements.append)
+        return con
+
+    monkeypatch.setattr(InputCache, "_connect", traced)
+    cache = InputCache(tmp_path / "inputs.sqlite")
+    cache.remember(InputKey("/bags/a.bag", 1, 2), "run-a")
+    assert [s.split()[0] for s in statements] == ["BEGIN", "CREATE", "INSERT", "COMMIT"]  # one commit
+    assert cache.lookup(InputKey("/bags/a.bag", 1, 2)) == "run-a"
+
+
 def test_a_table_in_an_old_version_names_the_command_that_writes_it_again(store, rows):
     from workbench.store import layout
     from workbench.store.store import redo_advice

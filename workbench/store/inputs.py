@@ -108,11 +108,15 @@ class InputCache:
             raise StoreError(f"the input cache {self.path} belongs to a store opened read-only")
         try:
             with closing(self._connect()) as con:
+                # One transaction: in a new store the table is made in the commit of the first entry
+                # (each commit costs its fsyncs). Closing rolls back a failure.
+                con.execute("BEGIN IMMEDIATE")
                 con.execute(_CREATE)
                 con.execute(
                     "INSERT OR REPLACE INTO inputs VALUES (?, ?, ?, ?, ?)",
                     (key.realpath, key.size_bytes, key.mtime_ns, run_id, time.time_ns()),
                 )
+                con.execute("COMMIT")
         except sqlite3.DatabaseError as err:
             raise StoreError(f"cannot write the input cache {self.path} ({err})") from err
 
