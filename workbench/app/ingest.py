@@ -638,7 +638,8 @@ class _SplitIngest:
                                 seconds=time.perf_counter() - self.t0)
         tally = _Tally()
         for part in parts:
-            writer.append_part(part.directory, {"frame_index": tally.n_frames})
+            shift = tally.n_frames  # a later part's frames (and the tf read among them) follow earlier ones
+            writer.append_part(part.directory, {"frame_index": shift, "frames_before": shift})
             tally.add(part.tally)
             for warning in part.warnings:
                 bag.health.warn(warning)

@@ -443,6 +443,7 @@ def _transforms(sink: RunSink, transforms: Any, msg: RawMessage) -> str:
             rows[name].append(v)
         for name, v in zip(("qx", "qy", "qz", "qw"), t.rotation_xyzw, strict=True):
             rows[name].append(v)
+        rows["frames_before"].append(sink.n_frames)  # what the features of each frame were given
     return ""
 
 

@@ -51,6 +51,9 @@ class Column:
     description: str
     unit: str | None = None
     nullable: bool = False
+    since: int = 1
+    """The table version that added the column: a unit stored in an older version of the table reads
+    it as nulls (such a column is nullable)."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,10 @@ class TableSchema:
         names = [c.name for c in self.columns]
         if len(set(names)) != len(names):
             raise ValueError(f"table {self.name!r} declares a column twice")
+        for c in self.columns:
+            if c.since > self.version or (c.since > 1 and not c.nullable):
+                raise ValueError(f"column {c.name!r} of table {self.name!r}: a column added in a later "
+                                 "version must be nullable and no later than the table's version")
         schema = pa.schema([pa.field(c.name, c.type, nullable=c.nullable) for c in self.columns])
         object.__setattr__(self, "schema", schema)
         strings = tuple(c.name for c in self.columns if pa.types.is_string(c.type))
@@ -92,6 +99,24 @@ class TableSchema:
     def empty(self) -> pa.Table:
         """A table with no rows and exactly this schema."""
         return self.schema.empty_table()
+
+    @property
+    def added_columns(self) -> tuple[Column, ...]:
+        """The columns added after the table's first version (read as nulls from older units)."""
+        return tuple(c for c in self.columns if c.since > 1)
+
+    def readable_from(self, version: object) -> bool:
+        """Whether a unit that stores this table in ``version`` can be read: this version, or an older
+        one that lacks only columns added since (read as nulls)."""
+        return version == self.version or (isinstance(version, int) and 1 <= version < self.version)
+
+    def upgrade(self, data: pa.Table, version: int) -> pa.Table:
+        """Rows stored in table ``version`` with the columns added since then, as nulls."""
+        for c in self.columns:
+            if c.since > version and c.name not in data.column_names:
+                data = data.append_column(pa.field(c.name, c.type, nullable=True),
+                                          pa.nulls(data.num_rows, c.type))
+        return data
 
 
 _STR = pa.string()
@@ -225,7 +250,7 @@ _CLOUDS = TableSchema(
 )
 
 _TF = TableSchema(
-    "tf", 1, "one row per transform from /tf and /tf_static", "run",
+    "tf", 2, "one row per transform from /tf and /tf_static", "run",
     (
         _run_id(),
         _stamp("the transform"),
@@ -234,6 +259,9 @@ _TF = TableSchema(
         Column("static", _BOOL, "true for /tf_static"),
         *_floats("tx ty tz", _F64, "translation along {axis} of child in parent", "m"),
         *_floats("qx qy qz qw", _F64, "rotation quaternion component {axis} (unit quaternion)", None),
+        Column("frames_before", _I32, "frames read before this transform (the transform was known when "
+               "frame frames_before and later ones were perceived; null in runs stored before version 2)",
+               nullable=True, since=2),
     ),
 )
 

@@ -319,11 +319,14 @@ class Store:
                 entry = manifest["tables"].get(schema.name)
                 if entry is None:
                     return schema.empty()  # a unit written before the table existed
-                if entry.get("table_version") != schema.version:
+                version = entry.get("table_version")
+                if not schema.readable_from(version):
                     raise StoreError(
                         f"run {run_id!r} stores table {schema.name!r} in version {entry.get('table_version')}"
                         f", but this workbench reads version {schema.version}; {redo_advice(schema, run_id)}")
                 data = pq.read_table(layout.table_file(unit, schema.name))
+                if version != schema.version:
+                    data = schema.upgrade(data, int(version))
             except FileNotFoundError:
                 if not unit.is_dir():
                     return None  # deleted while we read

@@ -118,6 +118,9 @@ def create_views(con: duckdb.DuckDBPyConnection, root: Path) -> None:
         else:
             cols = ", ".join(_ident(c) for c in table.column_names)
             select = f"SELECT {cols} FROM read_parquet({source}, union_by_name = true)"
+            if table.added_columns:  # units of an older table version lack them: null there
+                select = (f"SELECT {cols} FROM (SELECT * FROM read_parquet({source}, union_by_name = true) "
+                          f"UNION ALL BY NAME {_empty_select(table)})")
         con.execute(f"CREATE OR REPLACE VIEW {_ident(table.name)} AS {select}")
     names = ", ".join(f"{expr} AS {_ident(name)}" for name, expr, _ in RUN_NAMES_COLUMNS)
     con.execute(f"CREATE OR REPLACE VIEW {_ident(RUN_NAMES_VIEW)} AS SELECT {names} FROM runs")

@@ -22,6 +22,7 @@ import contextlib
 import json
 import os
 import time
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -267,16 +268,18 @@ class RunWriter:
         """Where part ``index`` of this run is written (:class:`PartWriter`); inside the run's staging
         directory, so it lives under the run's lock and goes with it."""
         self._check_open()
-        if self.scope_key is not None:
-            raise StoreError(f"{self._what()}: only runs are written by parts")
         return layout.part_path(self._staging, index)
 
-    def append_part(self, directory: Path, shift: dict[str, int] | None = None) -> None:
-        """Stream the rows a :class:`PartWriter` left in ``directory`` into this run, table by table
-        in file order, adding ``shift[column]`` to that integer column where a table has it (the
-        frame index of a later part starts where the earlier parts' frames end)."""
+    def append_part(self, directory: Path, shift: dict[str, int] | None = None,
+                    tables: Sequence[str] | None = None) -> None:
+        """Stream the rows a :class:`PartWriter` left in ``directory`` into this unit, table by table
+        in file order (only ``tables``, when given), adding ``shift[column]`` to that integer column
+        where a table has it (the frame index of a later part starts where the earlier parts' frames
+        end)."""
         self._check_open()
         for path in sorted(directory.glob("*.parquet")):
+            if tables is not None and path.stem not in tables:
+                continue
             try:
                 source = pq.ParquetFile(path)
                 for group in range(source.num_row_groups):
@@ -406,7 +409,9 @@ class RunWriter:
 
 
 class PartWriter:
-    """Writes the run-scope rows of one part of a run into ``directory`` (from :meth:`RunWriter.part_dir`).
+    """Writes the rows of one part of a unit into ``directory`` (from :meth:`RunWriter.part_dir`): the
+    run-scope tables of a run read by parts, or the ``scope`` tables (``features``) of a run's features
+    computed by frame batches.
 
     Same checks as :meth:`RunWriter.append` (rows are validated against the table schemas here, in
     the task that produces them), same bounded buffering; no lock and no commit of its own: the run's
@@ -416,8 +421,9 @@ class PartWriter:
     removes it with the rest of its staging.
     """
 
-    def __init__(self, directory: Path) -> None:
+    def __init__(self, directory: Path, scope: Scope = "run") -> None:
         self.directory = Path(directory)
+        self.scope = scope
         remove_tree(self.directory)
         try:
             self.directory.mkdir(parents=True)
@@ -433,8 +439,9 @@ class PartWriter:
         if self._closed:
             raise StoreError(f"part writer for {self.directory} is closed")
         schema = TABLES.get(table)
-        if schema is None or schema.scope != "run":
-            raise StoreError(f"table {table!r} is not a run table; a part holds run tables only")
+        if schema is None or schema.scope != self.scope:
+            raise StoreError(f"table {table!r} is not a {self.scope} table; this part holds {self.scope} "
+                             "tables only")
         data = to_table(schema, columns, fill={"run_id": "part"})
         sink = self._sinks.get(table)
         if sink is None:
