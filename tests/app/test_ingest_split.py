@@ -16,6 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pytest
 import yaml
+from heard import Heard
 
 from workbench.app.config import IngestConfig
 from workbench.app.ingest import IngestResult, ingest
@@ -69,22 +70,8 @@ def _split_files(bag: Path, out: Path) -> Path:
     return out
 
 
-class _Items:
-    def __init__(self) -> None:
-        self.items: list[str] = []
-
-    def begin(self, what: str, total: int | None) -> None:
-        del what, total
-
-    def advance(self, item: str) -> None:
-        self.items.append(item)
-
-    def end(self) -> None:
-        pass
-
-
 def _ingest(bag: Path, root: Path, split_bytes: int, jobs: int = 2) -> tuple[IngestResult, list[str]]:
-    heard = _Items()
+    heard = Heard()
     with listening(heard):
         [result] = ingest([bag], root, IngestConfig(split_bytes=split_bytes), jobs=jobs, perception=None,
                           push=PushConfig())
@@ -176,7 +163,7 @@ def test_a_merge_that_fails_leaves_no_run_and_no_parts(bags: dict[str, Path], tm
                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     from workbench.app import ingest as ingest_module
 
-    def broken(self: object) -> None:
+    def broken(self: object, *args: object) -> None:
         raise KeyboardInterrupt  # as Ctrl-C during the merge
 
     monkeypatch.setattr(ingest_module._SplitIngest, "_merge", broken)

@@ -96,6 +96,7 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
     from workbench.app.ingest import ingest
     from workbench.app.label import export_labels, serve_labels
     from workbench.app.model import fit_model, predict, prepare_dataset
+    from workbench.app.perception import compute_features
     from workbench.app.replay import ReplaySetup
     from workbench.app.report import ReportConfig, make_report
     from workbench.app.simulate import run_demo
@@ -132,6 +133,8 @@ def expected_defaults(paths: list[str]) -> dict[tuple[str, str], list[object]]:
         ("ingest", "--jobs"): [default_of(ingest, "jobs")],
         ("ingest", "--profile"): [default_profile()],
         ("features", "--profile"): [default_profile()],
+        ("features", "--jobs"): [default_of(compute_features, "jobs")],
+        ("features", "--frames-per-task"): [default_of(compute_features, "frames_per_task")],
         ("config show", "--profile"): [default_profile()],
         ("simulate", "--format"): [SimConfig().format],
         ("simulate", "--seed"): [default_of(simulate_campaign, "seed")],
@@ -189,6 +192,10 @@ def test_the_defaults_told_in_words_say_what_the_code_does() -> None:
     from workbench.replay import CALIBRATABLE
 
     assert IngestConfig().topics == ()  # no topics named: every PointCloud2 and WrenchStamped
+    from workbench.app.perception import compute_features
+
+    # `features --frames-per-task` and ingest's [ingest] frames_per_task batch alike by default
+    assert IngestConfig().frames_per_task == default_of(compute_features, "frames_per_task")
     assert is_loopback(str(default_of(serve_labels, "host")))
     assert default_report_dir(Path("somewhere/campaign")) == Path("reports/campaign")
     assert "physics.mu_static" in CALIBRATABLE

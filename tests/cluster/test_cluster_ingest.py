@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from daskprocs import BIN, DaskProcesses, start_dask, workbench
+from heard import Heard
 from storesnap import differences, snapshot
 
 from workbench.store import Store
@@ -135,3 +136,31 @@ def test_a_store_the_workers_cannot_see_is_refused_in_one_line(campaign: Path, t
     assert "same path" in line
     assert "Traceback" not in done.stderr
     assert not list((hidden / "store" / "runs").glob("*"))  # nothing was submitted
+
+
+def test_large_bags_are_read_by_parts_and_perceived_by_frame_batches_on_the_workers(
+        campaign: Path, local_store: Path, shared_dask: DaskProcesses, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The client only cuts, merges and commits: a frame perceived here would raise. The tables are
+    those of the local ingest, which read each bag whole and perceived its frames while reading."""
+    from workbench.app import perception
+    from workbench.app.config import IngestConfig
+    from workbench.app.ingest import ingest
+    from workbench.app.intake import load_ingest_setup
+    from workbench.core.progress import listening
+
+    def here(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the client perceived a frame")
+
+    monkeypatch.setattr(perception, "perceive", here)
+    setup = load_ingest_setup(None)
+    heard = Heard()
+    with listening(heard):
+        results = ingest([campaign.absolute()], tmp_path / "store",
+                         IngestConfig(split_bytes=3 << 20, frames_per_task=5), perception=setup.perception,
+                         push=setup.push, cluster=shared_dask.address)
+    assert [r.status for r in results] == ["ingested"] * len(results)
+    assert len(results) == len(Store.open(local_store).run_ids())
+    assert sum(" part " in i for i in heard.items) >= 2 * len(results)
+    assert sum(" frames " in i for i in heard.items) >= 4 * len(results)
+    assert differences(snapshot(local_store), snapshot(tmp_path / "store")) == []

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from distributed import Client
 
 __all__ = ["ClusterConfig", "check_shared", "cluster_address", "load_cluster_config", "open_client",
-           "run_on_cluster"]
+           "run_on_cluster", "session"]
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -96,11 +96,42 @@ def cluster_address(flag: str | None, config: Path | None) -> str | None:
 
 # -- the client ---------------------------------------------------------------------------------
 
+@dataclass
+class _Session:
+    client: Client
+    checked: set[str]
+
+
+_SESSIONS: dict[str, _Session] = {}
+"""The clients kept open by :func:`session`, by address."""
+
+
+@contextlib.contextmanager
+def session(address: str) -> Iterator[None]:
+    """Keep one client of ``address`` for the block: every :func:`run_on_cluster` inside it uses that
+    client (and its workers, warm between the stages of one command: a ``local:N`` cluster is started
+    once) and checks each shared folder once. Nested sessions of one address share the outer one."""
+    if address in _SESSIONS:
+        yield
+        return
+    with open_client(address) as client:
+        _SESSIONS[address] = _Session(client, set())
+        try:
+            yield
+        finally:
+            del _SESSIONS[address]
+
+
 @contextlib.contextmanager
 def open_client(address: str) -> Iterator[Client]:
     """A Dask client of ``address`` for the block: connected to the scheduler at ``tcp://...``
-    (waiting for a first worker), or of a ``LocalCluster`` started for ``local:N`` and closed after."""
+    (waiting for a first worker), or of a ``LocalCluster`` started for ``local:N`` and closed after.
+    Inside a :func:`session` of ``address`` it is the session's client (left open)."""
     _check_address(address)
+    kept = _SESSIONS.get(address)
+    if kept is not None:
+        yield kept.client
+        return
     from distributed import Client, LocalCluster
 
     local = _LOCAL.fullmatch(address)
@@ -216,8 +247,11 @@ def run_on_cluster(address: str, shared: Path | None, items: Sequence[T], work: 
     from distributed import KilledWorker
 
     with open_client(address) as client:
-        if shared is not None:
+        kept = _SESSIONS.get(address)
+        if shared is not None and (kept is None or str(Path(shared).absolute()) not in kept.checked):
             check_shared(client, shared)
+            if kept is not None:
+                kept.checked.add(str(Path(shared).absolute()))
         attempt = _Attempt(work)
         futures = [client.submit(attempt, item, key=task_key(label, i, work, item), retries=RETRIES)
                    for i, item in enumerate(items)]

@@ -18,7 +18,8 @@ from typing import Any, Literal
 
 from workbench.core import Interval, OneOf, check_param, config_to_dict, load_config, validate_dataclass
 
-__all__ = ["DEFAULT_STORE", "SPLIT_BYTES_DEFAULT", "IngestConfig", "load_ingest_config", "stored_config"]
+__all__ = ["DEFAULT_STORE", "FRAMES_PER_TASK_DEFAULT", "SPLIT_BYTES_DEFAULT", "IngestConfig",
+           "load_ingest_config", "stored_config"]
 
 DEFAULT_STORE = Path("workbench-store")
 """Store folder used when neither ``--store`` nor ``WORKBENCH_STORE`` is given."""
@@ -37,10 +38,15 @@ _INGEST_CONSTRAINTS: dict[str, Interval | OneOf] = {
     "max_torque_nm": Interval(float, 0, None, closed="neither"),
     "max_position_m": Interval(float, 0, None, closed="neither"),
     "split_bytes": Interval(int, 0, None),
+    "frames_per_task": Interval(int, 0, None),
 }
 
 SPLIT_BYTES_DEFAULT = 512 * 1024 * 1024
 """A bag larger than this is read by several tasks, one per chunk range of about this size."""
+
+FRAMES_PER_TASK_DEFAULT = 256
+"""A run with more frames than this has its features computed by several tasks, one per batch of
+about this many frames, when tasks run side by side (``--jobs`` > 1 or ``--cluster``)."""
 
 
 @dataclass(frozen=True)
@@ -64,6 +70,12 @@ class IngestConfig:
     or a force (torque) vector longer than ``max_force_n`` (``max_torque_nm``), a tf transform or pose
     that is not finite, has a zero quaternion or lies farther than ``max_position_m`` from its parent
     frame's origin.
+
+    ``split_bytes`` and ``frames_per_task`` spread the work of one large bag over tasks that run side
+    by side (``--jobs`` > 1 or ``--cluster``): a bag larger than ``split_bytes`` is read by one task
+    per chunk range of about that size, and when it is, the features of its frames are computed by
+    one task per batch of about ``frames_per_task`` frames (0 turns either off). They change how the
+    work is spread, never what is stored.
     """
 
     topics: tuple[str, ...] = ()
@@ -76,6 +88,7 @@ class IngestConfig:
     max_torque_nm: float = 1_000.0
     max_position_m: float = 1e7
     split_bytes: int = SPLIT_BYTES_DEFAULT
+    frames_per_task: int = FRAMES_PER_TASK_DEFAULT
 
     def __post_init__(self) -> None:
         validate_dataclass(self, _INGEST_CONSTRAINTS)
@@ -90,7 +103,8 @@ def load_ingest_config(path: Path | None, overrides: dict[str, Any] | None = Non
 
 def stored_config(config: IngestConfig) -> dict[str, Any]:
     """The config as stored with a run: every field that can change what is stored (not
-    ``split_bytes``, which only changes how the reading is spread over tasks)."""
+    ``split_bytes`` and ``frames_per_task``, which only change how the work is spread over tasks)."""
     doc = config_to_dict(config)
     doc.pop("split_bytes", None)
+    doc.pop("frames_per_task", None)
     return doc

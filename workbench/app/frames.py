@@ -24,7 +24,7 @@ import numpy.typing as npt
 from workbench.core import DecodeError, Interval, validate_dataclass
 from workbench.decode import MessageTypes, PointCloud, Transform, TransformBuffer, message_kind
 from workbench.features import FeatureConfig, FrameFeatures, compute_frame_features
-from workbench.io import Connection, Health
+from workbench.io import ChunkRange, Connection, Health
 from workbench.store import Store
 
 __all__ = ["FrameSource", "FramesConfig", "TargetPoints", "load_target_points", "perceive", "read_frames",
@@ -111,19 +111,22 @@ def perceive(xyz: npt.NDArray[np.float32], matrix: FloatArray, config: FeatureCo
 _NO_LABELS = np.zeros(0, dtype=np.int32)
 
 
-def read_frames(reader: Any, source: FrameSource, frames: Sequence[Mapping[str, Any]]
-                ) -> Iterator[tuple[Mapping[str, Any], PointCloud]]:
+def read_frames(reader: Any, source: FrameSource, frames: Sequence[Mapping[str, Any]], *, tf: bool = True,
+                chunk_range: ChunkRange | None = None) -> Iterator[tuple[Mapping[str, Any], PointCloud]]:
     """The clouds of the stored ``frames`` (rows with ``topic`` and ``log_time_ns``) read again from an
-    open bag ``reader``, in log-time order, each with its frame row; the bag's tf goes into
-    ``source`` on the way. A message that no longer decodes is left out (it did not decode at ingest
-    either)."""
+    open bag ``reader``, in log-time order, each with its frame row; with ``tf`` the bag's tf goes
+    into ``source`` on the way (without, the caller gives ``source`` the run's stored transforms).
+    Only ``chunk_range`` of the bag is read when given. A message that no longer decodes is left out
+    (it did not decode at ingest either)."""
     by_log = {(f["topic"], f["log_time_ns"]): f for f in frames}
     topics = {f["topic"] for f in frames}
     connections: tuple[Connection, ...] = reader.connections
     types = MessageTypes(connections)
     kinds = {c.id: kind for c in connections if (kind := message_kind(c.msgtype)) is not None
-             and (kind.kind == "tf" or (kind.kind == "cloud" and c.topic in topics))}
-    for msg in reader.messages([c for c in connections if c.id in kinds]):
+             and ((tf and kind.kind == "tf") or (kind.kind == "cloud" and c.topic in topics))}
+    if not kinds:
+        return
+    for msg in reader.messages([c for c in connections if c.id in kinds], chunk_range=chunk_range):
         kind = kinds[msg.connection.id]
         try:
             if kind.kind == "tf":

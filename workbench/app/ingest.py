@@ -15,7 +15,13 @@ frames of the earlier parts), merges their counts and health in the order a whol
 them, writes the topics and runs rows and commits the run: one run, every table identical to a
 whole-bag ingest. Until that commit the parts are staging only: a kill leaves no half run, and the
 next ingest of the bag (or the sweep of the next writable open of the store) removes them and starts
-clean. Features are computed from the committed run (as for a run stored by ``--no-features``).
+clean. Features are computed from the committed run (as for a run stored by ``--no-features``), by
+frame batches side by side (:func:`workbench.app.perception.compute_features`), and so are the push
+events: the coordinator cuts, merges and commits, the tasks read and compute.
+
+Perception's warnings (a cloud frame the tf does not reach) belong to the features: they are in the
+features' provenance and the input's result line, not in the run's ``warnings``, so that a run's rows
+are the same whether its features were computed while it was read or later.
 """
 
 from __future__ import annotations
@@ -177,7 +183,9 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
             box: list[LazyRun] = []
             if perception is not None:
                 pkey = perception.key
-                features = FeatureSink(perception, lambda: box[0].features_writer(pkey), reader.health,
+                # Perception's warnings (a cloud frame the tf does not reach) are the features', not
+                # the run's: the run's rows are the same whether its features come now or later.
+                features = FeatureSink(perception, lambda: box[0].features_writer(pkey), Health(),
                                        workers=frame_workers)
                 stack.callback(features.close)
             hasher = stack.enter_context(ThreadPoolExecutor(max_workers=1))
@@ -196,29 +204,34 @@ def ingest_one(path: Path, store_root: Path, config: IngestConfig, *, force: boo
                             seconds=time.perf_counter() - t0)
 
 
-def _with_pushes(result: IngestResult, store_root: Path, push: PushConfig | None) -> IngestResult:
-    """``result`` with the push events of its freshly stored run detected (under ``push``)."""
+def _with_pushes(result: IngestResult, store_root: Path, push: PushConfig | None,
+                 cluster: str | None = None) -> IngestResult:
+    """``result`` with the push events of its freshly stored run detected (under ``push``; a task of
+    ``cluster`` when given)."""
     if push is None or result.status not in ("ingested", "damaged") or not result.n_wrench:
         return result
     assert result.run_id is not None
-    [pushes] = compute_push_events(store_root, push, [result.run_id], force=True)
+    [pushes] = compute_push_events(store_root, push, [result.run_id], force=True, cluster=cluster)
     return dataclasses.replace(result, n_pushes=pushes.n_events, warnings=result.warnings + pushes.warnings)
 
 
-def _complete(store: Store, run_id: str, perception: PerceptionConfig | None, push: PushConfig | None
-              ) -> str:
+def _complete(store: Store, run_id: str, perception: PerceptionConfig | None, push: PushConfig | None,
+              *, jobs: int = 1, cluster: str | None = None, frames_per_task: int = 0) -> str:
     """Compute what a stored run lacks of the stages asked for (its features under ``perception``,
     its push events under ``push``): a kill between the run's commit and theirs left them out, and
-    this is how the next ingest completes the run. Returns a note on what was done ('' if nothing)."""
+    this is how the next ingest completes the run. Returns a note on what was done ('' if nothing).
+    With ``jobs > 1`` or a ``cluster`` the features of a run with more than ``frames_per_task``
+    frames are computed by frame batches there (:func:`~workbench.app.perception.compute_features`)."""
     note = ""
     if perception is not None and not store.has_run(run_id, scope_key=perception.key):
-        [feat] = compute_features(store.root, perception, [run_id])
+        [feat] = compute_features(store.root, perception, [run_id], jobs=jobs, cluster=cluster,
+                                  frames_per_task=frames_per_task)
         note += f"; features {feat.status}" + (f": {feat.message}" if feat.message else "")
     if push is not None and not store.has_run(run_id, scope_key=config_hash(push)):
         tables = store.manifest(run_id).get("tables")
         wrench = tables.get("wrench") if isinstance(tables, dict) else None
         if isinstance(wrench, dict) and wrench.get("rows"):  # as a first ingest: push events need force data
-            [pushes] = compute_push_events(store.root, push, [run_id])
+            [pushes] = compute_push_events(store.root, push, [run_id], cluster=cluster)
             note += f"; push events {pushes.status} ({pushes.n_events})"
     return note
 
@@ -311,8 +324,10 @@ class _BagRead:
             end_ns = seen[1]
         return start_ns, end_ns
 
-    def commit(self, run_id: str, writer: RunWriter, tally: _Tally, size_bytes: int) -> IngestResult:
-        """Write the run's topics and runs rows, commit the run, then its features."""
+    def commit(self, run_id: str, writer: RunWriter, tally: _Tally, size_bytes: int,
+               features_key: str | None = None) -> IngestResult:
+        """Write the run's topics and runs rows, commit the run, then its features (``features_key``:
+        the config of the features that this ingest computes from the committed run instead)."""
         health, stats, config, features, path = self.health, self.stats, self.config, self.features, self.path
         tally.faults.report(health, {topic: st.n_read for topic, st in stats.items()})
         n_read = tally.n_read
@@ -358,15 +373,20 @@ class _BagRead:
             "ingested_at_ns": [time.time_ns()],
             "workbench_version": [__version__],
             "config_json": [json.dumps(stored_config(config), sort_keys=True)],
-            "features_config_hash": [None if features is None else features.key],
+            "features_config_hash": [features_key if features is None else features.key],
         })
         writer.set_provenance(source_path=str(path.resolve()), config=stored_config(config),
                               versions=package_versions())
         writer.commit()
+        message = "; ".join(warnings)
         if features is not None:
-            features.finish({"source_path": str(path.resolve())})
+            perceived = features.health.warnings
+            features.finish({"source_path": str(path.resolve()),
+                             "warnings": list(dict.fromkeys([*health.warnings, *perceived]))})
+            if perceived:
+                message = "; ".join(m for m in (message, "features: " + "; ".join(perceived)) if m)
         status: Status = "damaged" if health.damaged else "ingested"
-        return IngestResult(path, status, run_id, "; ".join(warnings), tally.n_frames, tally.n_wrench,
+        return IngestResult(path, status, run_id, message, tally.n_frames, tally.n_wrench,
                             n_read, n_announced, tuple(warnings), time.perf_counter() - self.t0,
                             features.n_obstacles if features is not None else None,
                             features.seconds if features is not None else 0.0)
@@ -434,6 +454,10 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
     # One bag at a time here: its frames' features then use the worker processes instead.
     here = functools.partial(work, frame_workers=jobs if jobs > 1 else 0)
     with ExitStack() as stack:
+        if cluster is not None:  # one client for the bags, their parts and their frame batches
+            from workbench.app.cluster import session
+
+            stack.enter_context(session(cluster))
         # Parts pay off only when they run side by side: with one worker a bag is read whole.
         side_by_side = jobs > 1 or cluster is not None
         splits = {bag: plan for bag in bags if side_by_side
@@ -451,7 +475,7 @@ def ingest(paths: Sequence[Path], store_root: Path, config: IngestConfig, *, for
                 plan = splits[result.path]
                 if not plan.add(result):
                     return
-                result = plan.finish(perception, push)
+                result = plan.finish(perception, push, jobs, cluster)
             results.append(result)
             if on_result is not None:
                 on_result(result)
@@ -617,18 +641,29 @@ class _SplitIngest:
         self.parts.append(part)
         return len(self.parts) == len(self.ranges)
 
-    def finish(self, perception: PerceptionConfig | None, push: PushConfig | None) -> IngestResult:
-        """Merge the parts and commit the run, then compute the stages asked for from the stored run."""
-        result = self._merge()
+    def finish(self, perception: PerceptionConfig | None, push: PushConfig | None, jobs: int,
+               cluster: str | None) -> IngestResult:
+        """Merge the parts and commit the run, then compute the stages asked for from the stored run:
+        its features by frame batches and its push events, as tasks of ``jobs`` worker processes or of
+        ``cluster`` (this process merges and commits)."""
+        result = self._merge(None if perception is None else perception.key)
         if result.run_id is None:
             return result
         self.store.remember_input(self.key, result.run_id)
-        note = _complete(self.store, result.run_id, perception, None).removeprefix("; ")
-        result = _with_pushes(result, self.store.root, push)
+        t0 = time.perf_counter()
+        note = _complete(self.store, result.run_id, perception, None, jobs=jobs, cluster=cluster,
+                         frames_per_task=self.config.frames_per_task).removeprefix("; ")
+        if perception is not None and self.store.has_run(result.run_id, scope_key=perception.key):
+            provenance = self.store.manifest(result.run_id, perception.key).get("provenance")
+            n_obstacles = provenance.get("n_obstacles") if isinstance(provenance, dict) else None
+            n_obstacles = n_obstacles if isinstance(n_obstacles, int) else None
+            result = dataclasses.replace(result, n_obstacles=n_obstacles,
+                                         features_s=time.perf_counter() - t0)
+        result = _with_pushes(result, self.store.root, push, cluster)
         return dataclasses.replace(result, message="; ".join(m for m in (result.message, note) if m),
                                    seconds=time.perf_counter() - self.t0)
 
-    def _merge(self) -> IngestResult:
+    def _merge(self, features_key: str | None) -> IngestResult:
         writer, bag = self.writer, self.bag
         parts = sorted(self.parts, key=lambda p: p.index)
         failed = next((p for p in parts if p.error), None)
@@ -648,4 +683,4 @@ class _SplitIngest:
                 stats = bag.stats[topic]
                 stats.n_read += n_read
                 stats.sources.update(sources)
-        return bag.commit(writer.run_id, writer, tally, self.size_bytes)
+        return bag.commit(writer.run_id, writer, tally, self.size_bytes, features_key)

@@ -6,6 +6,11 @@ the two frames, else through a configured fixed camera extrinsic, and handed to 
 :func:`workbench.features.compute_frame_features`. Rows go to the ``obstacles`` table of the store's
 features scope, keyed by the hash of the feature config, so several configs coexist; the points of
 the last frame with a target obstacle go to ``target_points`` (what replay builds its twin from).
+
+A frame is perceived with the transforms read before it in the bag: so it is during ingest, and so
+it is when the features are computed again from a stored run, whose ``tf`` rows record how many
+frames were read before each (:class:`StoredTransforms`). That is what lets a run's frames be
+computed by batches that start anywhere (:class:`FeatureBatch`) and still give the rows of one pass.
 """
 
 from __future__ import annotations
@@ -25,22 +30,29 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from workbench.app.config import FRAMES_PER_TASK_DEFAULT
 from workbench.app.faults import SkippedRun, fault_reason, skipped_from
 from workbench.app.frames import FramesConfig, FrameSource, perceive, read_frames
 from workbench.app.runloop import run_each
+from workbench.app.runsink import one_line
 from workbench.core import WorkbenchError, config_hash, load_config
 from workbench.decode import PointCloud, Transform
 from workbench.features import LABEL_GROUND, FeatureConfig, FrameFeatures, load_compiled_kernels
-from workbench.io import Health, open_bag
-from workbench.store import TABLES, RunWriter, Store, sql_string
+from workbench.io import ChunkRange, Health, open_bag
+from workbench.store import TABLES, PartWriter, RunWriter, Store, sql_string
 
 __all__ = [
+    "FRAMES_PER_TASK",
     "OBSTACLE_FIELDS",
+    "FeatureBatch",
+    "FeatureBatchResult",
     "FeatureRunResult",
     "FeatureSink",
     "FramesConfig",
     "PerceptionConfig",
+    "StoredTransforms",
     "compute_features",
+    "features_batch",
     "load_perception_config",
     "skipped_features",
 ]
@@ -99,7 +111,7 @@ class FeatureSink:
     points (``target_points``).
     """
 
-    def __init__(self, config: PerceptionConfig, writer: Callable[[], RunWriter], health: Health,
+    def __init__(self, config: PerceptionConfig, writer: Callable[[], RunWriter | PartWriter], health: Health,
                  batch_rows: int = 4096, workers: int = 0) -> None:
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
@@ -192,9 +204,8 @@ class FeatureSink:
             "obstacle": feats.target, "x": pts[:, 0].astype(np.float32), "y": pts[:, 1].astype(np.float32),
             "z": pts[:, 2].astype(np.float32), "label": feats.labels[keep], "config_hash": self.key})
 
-    def finish(self, provenance: dict[str, Any]) -> None:
-        """Collect pending frames, flush, store the target points, record provenance and commit the
-        features unit."""
+    def drain(self) -> None:
+        """Collect pending frames, flush and store the target points (all rows are written)."""
         t0 = time.perf_counter()
         while self._pending:
             self._collect()
@@ -202,7 +213,17 @@ class FeatureSink:
         self.flush()
         self._store_target_points()
         self.seconds += time.perf_counter() - t0
+
+    @property
+    def has_target(self) -> bool:
+        """Whether a frame with a target obstacle was seen (its points are stored by :meth:`drain`)."""
+        return self._target is not None
+
+    def finish(self, provenance: dict[str, Any]) -> None:
+        """:meth:`drain`, then record provenance and commit the features unit."""
+        self.drain()
         writer = self._writer()
+        assert isinstance(writer, RunWriter), "a part's rows are committed by the run's writer"
         writer.set_provenance(feature_config=dataclasses.asdict(self.config), n_frames=self.n_frames,
                               n_obstacles=self.n_obstacles, **provenance)
         writer.commit()
@@ -231,10 +252,16 @@ class FeatureRunResult:
     seconds: float = 0.0
 
 
+FRAMES_PER_TASK = FRAMES_PER_TASK_DEFAULT
+"""Default of ``frames_per_task``: a run with more frames is computed by frame batches of about this
+many frames when tasks run side by side."""
+
+
 def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequence[str] | None = None, *,
                      force: bool = False,
                      on_result: Callable[[FeatureRunResult], None] | None = None,
-                     cluster: str | None = None) -> list[FeatureRunResult]:
+                     cluster: str | None = None, jobs: int = 1,
+                     frames_per_task: int = FRAMES_PER_TASK) -> list[FeatureRunResult]:
     """(Re)compute the features of stored runs by re-reading their source bags.
 
     Runs whose features for this config already exist are skipped unless ``force``. A source that
@@ -243,16 +270,69 @@ def compute_features(store_root: Path, config: PerceptionConfig, run_ids: Sequen
     its bag or from a feature kernel) is a ``failed`` result and the other runs go on. ``run_ids``
     are names of runs (ids, id prefixes, bag names or paths; see
     :meth:`~workbench.store.Store.resolve_runs`); a name that matches no run or several raises.
-    With ``cluster`` each run is a task of that Dask cluster (:func:`~workbench.app.runloop.run_each`).
+
+    Each run is one task of :func:`~workbench.app.runloop.run_each`: in ``jobs`` worker processes, or
+    on the Dask cluster ``cluster``. When tasks run side by side (``jobs > 1`` or a cluster), a run
+    with more than ``frames_per_task`` frames (0: never) is computed by frame batches instead
+    (:class:`FeatureBatch`: each reads only the chunks of the bag that hold its frames and writes its
+    obstacle rows into a part of the run's features unit, which this process merges in frame order
+    and commits: the same rows as one task would store). A batch needs the run's transforms as
+    ingest stored them (``tf.frames_before``, since tf version 2) and a bag that can be cut by its
+    index; other runs are one task.
     """
     store = Store.open(store_root)
     known = store.run_ids()
     wanted = store.resolve_runs(run_ids) if run_ids else known
     names = {r.run_id: r.name for r in store.run_names()}
     work = functools.partial(_features_for_run, store, known=known, config=config, force=force)
-    return run_each(wanted, work, on_result=on_result, on_fault=_failed, progress="features",
-                    describe=lambda r: f"{names.get(r.run_id, r.run_id)} {r.status}", cluster=cluster,
-                    shared=store.root)
+
+    def describe(r: FeatureRunResult | FeatureBatchResult) -> str:
+        name = names.get(r.run_id, r.run_id)
+        if isinstance(r, FeatureBatchResult):
+            return f"{name} frames {r.first}-{r.stop - 1}" + (" failed" if r.error else "")
+        return f"{name} {r.status}"
+
+    side_by_side = jobs > 1 or cluster is not None
+    with ExitStack() as stack:
+        plans: dict[str, _BatchPlan] = {}
+        if side_by_side and frames_per_task > 0:
+            runs = store.table("runs", wanted).select(["run_id", "source_path", "size_bytes", "n_frames"])
+            for row in runs.to_pylist():
+                if int(row["n_frames"] or 0) > frames_per_task:
+                    plan = _BatchPlan.plan(store, row, config, force, frames_per_task, stack)
+                    if plan is not None:
+                        plans[plan.run_id] = plan
+        items: list[str | FeatureBatch] = []
+        for rid in wanted:
+            items.extend(plans[rid].tasks() if rid in plans else [rid])
+        results: list[FeatureRunResult] = []
+
+        def settled(result: FeatureRunResult | FeatureBatchResult) -> None:
+            if isinstance(result, FeatureBatchResult):
+                plan = plans[result.run_id]
+                if not plan.add(result):
+                    return
+                result = plan.finish()
+            results.append(result)
+            if on_result is not None:
+                on_result(result)
+
+        run_each(items, functools.partial(_feature_task, whole=work), jobs=jobs, on_result=settled,
+                 on_fault=_item_failed, start_method="forkserver", progress="features", describe=describe,
+                 cluster=cluster, shared=store.root)
+        return results
+
+
+def _feature_task(item: str | FeatureBatch, whole: Callable[[str], FeatureRunResult]
+                  ) -> FeatureRunResult | FeatureBatchResult:
+    return features_batch(item) if isinstance(item, FeatureBatch) else whole(item)
+
+
+def _item_failed(item: str | FeatureBatch, err: BaseException) -> FeatureRunResult | FeatureBatchResult:
+    if isinstance(item, FeatureBatch):
+        return FeatureBatchResult(item.run_id, item.index, item.first, item.stop, item.directory,
+                                  error=fault_reason(err))
+    return _failed(item, err)
 
 
 def _failed(run_id: str, err: BaseException) -> FeatureRunResult:
@@ -263,6 +343,81 @@ def skipped_features(results: Sequence[FeatureRunResult]) -> tuple[SkippedRun, .
     """The runs whose features could not be computed, with the reason."""
     return skipped_from("features", [(r.run_id, r.message) for r in results if r.status == "failed"])
 
+
+# -- the run's stored transforms --------------------------------------------------------------------
+
+class StoredTransforms:
+    """A run's transforms as ingest stored them, each with the number of frames read before it: fed to
+    a :class:`FrameSource` frame by frame, they give every frame the transforms ingest's features had
+    when they perceived it, whichever frame a task starts at."""
+
+    def __init__(self, rows: list[tuple[int, Transform]]) -> None:
+        self._rows = rows
+        self._next = 0
+
+    @staticmethod
+    def stored(store: Store, run_id: str) -> bool:
+        """Whether ``run_id`` was stored with ``tf.frames_before`` (tf table version 2 or later)."""
+        tables = store.manifest(run_id).get("tables")
+        entry = tables.get("tf") if isinstance(tables, dict) else None
+        version = entry.get("table_version") if isinstance(entry, dict) else None
+        return isinstance(version, int) and version >= 2
+
+    @classmethod
+    def of(cls, store: Store, run_id: str, stop: int | None = None) -> StoredTransforms | None:
+        """The stored transforms of ``run_id`` (those read before frame ``stop`` only, when given); None
+        when the run was stored before the tf table kept ``frames_before`` (version 1)."""
+        if not cls.stored(store, run_id):
+            return None
+        t = store.table("tf", [run_id])
+        before = t.column("frames_before").to_numpy(zero_copy_only=False)
+        if t.column("frames_before").null_count:
+            return None
+        keep = np.flatnonzero(before < stop) if stop is not None else np.arange(t.num_rows)
+        names = ("stamp_ns", "parent_frame", "child_frame", "static", "tx", "ty", "tz", "qx", "qy", "qz",
+                 "qw")
+        cols = {name: t.column(name).to_pylist() for name in names}
+        rows = [(int(before[i]), Transform(
+            stamp_ns=cols["stamp_ns"][i], parent_frame=cols["parent_frame"][i],
+            child_frame=cols["child_frame"][i],
+            translation_m=(cols["tx"][i], cols["ty"][i], cols["tz"][i]),
+            rotation_xyzw=(cols["qx"][i], cols["qy"][i], cols["qz"][i], cols["qw"][i]),
+            static=bool(cols["static"][i]))) for i in keep.tolist()]
+        return cls(rows)
+
+    def until(self, frame_index: int, source: FrameSource) -> None:
+        """Give ``source`` every transform read before frame ``frame_index`` that it lacks."""
+        rows, i = self._rows, self._next
+        while i < len(rows) and rows[i][0] <= frame_index:
+            i += 1
+        if i > self._next:
+            source.add_transforms([t for _, t in rows[self._next:i]])
+            self._next = i
+
+
+def _perceive_frames(reader: Any, sink: FeatureSink, frames: Sequence[dict[str, Any]],
+                     stored: StoredTransforms | None, chunk_range: ChunkRange | None = None) -> None:
+    """The stored ``frames`` read again from ``reader`` into ``sink``; their transforms from ``stored``
+    (else from the bag's tf, read on the way)."""
+    for frame, cloud in read_frames(reader, sink.source, frames, tf=stored is None, chunk_range=chunk_range):
+        index = int(frame["frame_index"])
+        if stored is not None:
+            stored.until(index, sink.source)
+        sink.add_cloud(index, int(frame["stamp_ns"]), str(frame["topic"]), cloud)
+
+
+def _frames_of(store: Store, run_id: str, first: int | None = None, stop: int | None = None
+               ) -> list[dict[str, Any]]:
+    where = f"run_id = {sql_string(run_id)}"
+    if first is not None and stop is not None:
+        where += f" AND frame_index >= {int(first)} AND frame_index < {int(stop)}"
+    rows: list[dict[str, Any]] = store.query(
+        f"SELECT frame_index, topic, stamp_ns, log_time_ns FROM frames WHERE {where} ORDER BY frame_index"
+    ).to_pylist()
+    return rows
+
+
+# -- one run, one task ------------------------------------------------------------------------------
 
 def _features_for_run(store: Store, run_id: str, *, known: list[str], config: PerceptionConfig,
                       force: bool) -> FeatureRunResult:
@@ -281,6 +436,8 @@ def _features_for_run(store: Store, run_id: str, *, known: list[str], config: Pe
     if input_files(source).size_bytes != row["size_bytes"]:
         return FeatureRunResult(run_id, "failed", f"{source}: changed since it was ingested (size differs)")
     try:
+        stored = StoredTransforms.of(store, run_id)
+        frames = _frames_of(store, run_id)
         with open_bag(source) as reader, ExitStack() as stack:
             health = reader.health
             writer_box: list[RunWriter] = []
@@ -292,12 +449,182 @@ def _features_for_run(store: Store, run_id: str, *, known: list[str], config: Pe
                 return writer_box[0]
 
             sink = FeatureSink(config, writer, health)
-            frames = store.query(f"SELECT frame_index, topic, stamp_ns, log_time_ns FROM frames "
-                                 f"WHERE run_id = {rid} ORDER BY frame_index").to_pylist()
-            for frame, cloud in read_frames(reader, sink.source, frames):
-                sink.add_cloud(int(frame["frame_index"]), int(frame["stamp_ns"]), str(frame["topic"]), cloud)
+            _perceive_frames(reader, sink, frames, stored)
             sink.finish({"source_path": str(source), "warnings": list(health.warnings)})
             return FeatureRunResult(run_id, "computed", "; ".join(health.warnings), sink.n_frames,
                                     sink.n_obstacles, time.perf_counter() - t0)
     except WorkbenchError as err:
         return FeatureRunResult(run_id, "failed", str(err), seconds=time.perf_counter() - t0)
+
+
+# -- one run, frame batches -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class FeatureBatch:
+    """The frames ``first`` to ``stop - 1`` of a run, computed into the part directory ``directory`` of
+    the run's features unit; only ``chunk_range`` of the bag (the chunks that hold those frames) is read.
+
+    Plain data: it pickles, to run in a worker process or on a cluster worker that sees the store and
+    the bag. ``bag_bytes`` is the bag's size when the run was planned, to refuse a bag that changed."""
+
+    run_id: str
+    store_root: Path
+    source: Path
+    bag_bytes: int
+    index: int
+    count: int
+    first: int
+    stop: int
+    chunk_range: ChunkRange
+    directory: Path
+    config: PerceptionConfig
+
+    def __str__(self) -> str:
+        return f"{self.source} (features of frames {self.first}-{self.stop - 1})"
+
+
+@dataclass(frozen=True)
+class FeatureBatchResult:
+    """What one frame batch computed (its rows are in ``directory``), or why it could not (``error``:
+    the run's features then fail and nothing is stored for them)."""
+
+    run_id: str
+    index: int
+    first: int
+    stop: int
+    directory: Path
+    n_frames: int = 0
+    n_obstacles: int = 0
+    target: bool = False
+    warnings: tuple[str, ...] = ()
+    seconds: float = 0.0
+    error: str = ""
+
+
+def features_batch(task: FeatureBatch) -> FeatureBatchResult:
+    """Compute one frame batch into its part directory; never raises for bad input.
+
+    The frames' transforms are the run's stored ones up to the batch's last frame, fed frame by frame
+    as in a whole-run computation; the points of the batch's last frame with a target go to the part's
+    ``target_points`` (the merge keeps those of the run's last batch that has one)."""
+    t0 = time.perf_counter()
+
+    def result(**values: Any) -> FeatureBatchResult:
+        return FeatureBatchResult(task.run_id, task.index, task.first, task.stop, task.directory,
+                                  seconds=time.perf_counter() - t0, **values)
+
+    try:
+        store = Store.open(task.store_root, readonly=True)
+        stored = StoredTransforms.of(store, task.run_id, task.stop)
+        if stored is None:
+            return result(error=f"run {task.run_id}: its transforms were stored before version 2 of the tf "
+                          "table; compute its features in one task")
+        frames = _frames_of(store, task.run_id, task.first, task.stop)
+        with open_bag(task.source) as reader:
+            if reader.summary.size_bytes != task.bag_bytes:
+                return result(error=f"{task.source}: changed while its features were computed; try again")
+            health = reader.health
+            with PartWriter(task.directory, scope="features") as part:
+                sink = FeatureSink(task.config, lambda: part, health)
+                _perceive_frames(reader, sink, frames, stored, task.chunk_range)
+                sink.drain()
+            return result(n_frames=sink.n_frames, n_obstacles=sink.n_obstacles, target=sink.has_target,
+                          warnings=tuple(health.warnings))
+    except WorkbenchError as err:
+        return result(error=one_line(str(err)))
+    except OSError as err:
+        return result(error=one_line(f"{task.source}: {err.strerror or err}"))
+
+
+class _BatchPlan:
+    """A run's features computed by frame batches, the coordinator's side: the features unit's writer
+    (its lock and staging directory, where the batches write their parts) and the batches' results."""
+
+    def __init__(self, store: Store, run_id: str, config: PerceptionConfig, source: Path, writer: RunWriter,
+                 batches: list[FeatureBatch]) -> None:
+        self.store, self.run_id, self.config, self.source = store, run_id, config, source
+        self.writer, self.batches = writer, batches
+        self.results: list[FeatureBatchResult] = []
+        self.t0 = time.perf_counter()
+
+    @classmethod
+    def plan(cls, store: Store, run: dict[str, Any], config: PerceptionConfig, force: bool,
+             frames_per_task: int, stack: ExitStack) -> _BatchPlan | None:
+        """The batches of the stored run ``run`` (its ``runs`` row) when it has more than
+        ``frames_per_task`` frames, its transforms are stored with ``frames_before`` and its bag can be
+        cut by its index; else None (one task then computes the run, or reports why it cannot)."""
+        run_id = str(run["run_id"])
+        if not force and store.has_run(run_id, scope_key=config.key):
+            return None
+        if int(run["n_frames"] or 0) <= frames_per_task or not StoredTransforms.stored(store, run_id):
+            return None
+        source = Path(str(run["source_path"]))
+        from workbench.app.provenance import input_files
+
+        try:
+            if input_files(source).size_bytes != run["size_bytes"]:
+                return None
+            table = store.table("frames", [run_id])
+            frames = sorted(zip(table.column("frame_index").to_pylist(),
+                                table.column("log_time_ns").to_pylist(), strict=True))
+            with open_bag(source) as reader:
+                ranges = reader.chunk_ranges(1)  # the finest cut: one range per group of overlapping chunks
+                damaged = reader.health.damaged
+                bag_bytes = int(reader.summary.size_bytes)
+            if len(ranges) < 2 or damaged or not frames:
+                return None
+            with ExitStack() as local:  # the unit's lock and staging are held until the merge
+                writer = local.enter_context(store.begin_run(run_id, scope_key=config.key, force=True))
+                n = len(frames)
+                count = -(-n // frames_per_task)
+                batches = []
+                for i in range(count):
+                    lo, hi = i * n // count, (i + 1) * n // count
+                    times = [int(log_ns) for _, log_ns in frames[lo:hi]]
+                    start, end = min(times), max(times)
+                    covering = [r for r in ranges if r.end_ns is not None and r.start_ns is not None
+                                and r.end_ns >= start and r.start_ns <= end]
+                    keys = tuple(k for r in covering for k in (r.keys or ()))
+                    chunk_range = ChunkRange(i, count, keys, sum(r.size_bytes for r in covering),
+                                             min(r.start_ns for r in covering if r.start_ns is not None),
+                                             max(r.end_ns for r in covering if r.end_ns is not None))
+                    first, stop = int(frames[lo][0]), int(frames[hi - 1][0]) + 1
+                    batches.append(FeatureBatch(run_id, store.root, source, bag_bytes, i, count, first, stop,
+                                                chunk_range, writer.part_dir(i), config))
+                plan = cls(store, run_id, config, source, writer, batches)
+                stack.enter_context(local.pop_all())
+                return plan
+        except (WorkbenchError, OSError):
+            return None
+
+    def tasks(self) -> list[FeatureBatch]:
+        return list(self.batches)
+
+    def add(self, result: FeatureBatchResult) -> bool:
+        """Take one batch's result; whether every batch is back."""
+        self.results.append(result)
+        return len(self.results) == len(self.batches)
+
+    def finish(self) -> FeatureRunResult:
+        """Merge the batches' parts in frame order and commit the run's features (or drop them all when
+        a batch failed)."""
+        writer = self.writer
+        parts = sorted(self.results, key=lambda r: r.index)
+        failed = next((p for p in parts if p.error), None)
+        if failed is not None:
+            writer.abort()
+            return FeatureRunResult(self.run_id, "failed", failed.error,
+                                    seconds=time.perf_counter() - self.t0)
+        for part in parts:
+            writer.append_part(part.directory, tables=("obstacles",))
+        last = next((p for p in reversed(parts) if p.target), None)
+        if last is not None:
+            writer.append_part(last.directory, tables=("target_points",))
+        warnings = list(dict.fromkeys(w for p in parts for w in p.warnings))
+        n_frames = sum(p.n_frames for p in parts)
+        n_obstacles = sum(p.n_obstacles for p in parts)
+        writer.set_provenance(feature_config=dataclasses.asdict(self.config), n_frames=n_frames,
+                              n_obstacles=n_obstacles, source_path=str(self.source), warnings=warnings)
+        writer.commit()
+        return FeatureRunResult(self.run_id, "computed", "; ".join(warnings), n_frames, n_obstacles,
+                                time.perf_counter() - self.t0)

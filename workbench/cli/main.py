@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Annotated
 
 from workbench import __version__
+from workbench.app.config import FRAMES_PER_TASK_DEFAULT
 from workbench.cli.cmdline import Argument, CommandLineError, Exit, Group, Option, echo
 from workbench.cli.common import (
     DEFAULT_STORE,
@@ -105,6 +106,11 @@ def features(
     profile: Annotated[str | None, Option("--profile", help="paper (default) or study-code.")]
     = None,
     force: Annotated[bool, Option("--force", help="Recompute features that exist.")] = False,
+    jobs: Annotated[int, Option("--jobs", min=1, help="Worker processes.")] = 1,
+    frames_per_task: Annotated[int, Option("--frames-per-task", min=0, help="With --jobs > 1 or --cluster, a "
+                                           "run with more frames is computed by batches of about this many "
+                                           "frames, side by side (0: one task per run).")]
+    = FRAMES_PER_TASK_DEFAULT,
     cluster: ClusterOpt = None,
 ) -> int:
     """Compute perception features (the obstacles table) for stored runs, re-reading their bags.
@@ -118,8 +124,8 @@ def features(
     cfg = load_perception_config(config, profile)
     echo(f"feature config {cfg.key}")
     with feedback():
-        results = compute_features(store, cfg, split_list(runs_), force=force,
-                                   cluster=cluster_address(cluster, config),
+        results = compute_features(store, cfg, split_list(runs_), force=force, jobs=jobs,
+                                   frames_per_task=frames_per_task, cluster=cluster_address(cluster, config),
                                    on_result=lambda r: echo(feature_line(r)))
     skipped = skipped_features(results)
     echo_skipped(skipped)
