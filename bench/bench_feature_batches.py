@@ -1,7 +1,9 @@
 """Benchmark: one run's features in one task against frame batches side by side (``--frames-per-task``).
 
-Writes the realistic bag of ``bench_ingest.py`` (plain MCAP, 100k-point clouds at 10 Hz plus a 500 Hz
-WrenchStamped stream, zstd chunks; ``--mb`` of it, 150 by default), ingests it once with
+Writes a bag of ``--frames`` 100k-point clouds (512) of ``--scene``: ``rocks`` (default; the synthetic
+rock scenes of ``bench_features.py``: sloped ground, one study rock, stereo-like depth noise, about
+6 ms of perception per frame) or ``noise`` (the realistic-size bag of ``bench_ingest.py``, Gaussian
+points with no ground, which perception finds far costlier per frame), ingests it once with
 ``--no-features``, then times the whole command ``workbench features --force`` on that run,
 alternating:
 
@@ -11,7 +13,8 @@ alternating:
 
 Prints the median wall time of ``--repeat`` runs (3), frames per second and the batches/one-task
 ratio, and checks once that both give the same obstacles and target points. Usage:
-``python bench/bench_feature_batches.py [--mb 150] [--frames-per-task 32] [--repeat 3] [--keep DIR]``.
+``python bench/bench_feature_batches.py [--scene rocks] [--frames 512] [--frames-per-task 128] [--repeat 3]
+[--keep DIR]``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_ingest import write_bag
+import bench_features
+import bench_ingest
 
 
 def workbench(*args: str) -> float:
@@ -47,17 +51,21 @@ def feature_tables(store: Path) -> tuple[object, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--mb", type=float, default=150.0)
-    parser.add_argument("--frames-per-task", type=int, default=32)
+    parser.add_argument("--scene", choices=("rocks", "noise"), default="rocks")
+    parser.add_argument("--frames", type=int, default=512)
+    parser.add_argument("--frames-per-task", type=int, default=128)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--keep", type=Path, default=None, help="folder to write the bag and stores in")
     args = parser.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench-batches-"))
     work.mkdir(parents=True, exist_ok=True)
-    bag = work / "run.mcap"
+    bag = work / f"{args.scene}-{args.frames}.mcap"
     if not bag.exists():
-        counts = write_bag(bag, args.mb)
-        print(f"wrote {bag} ({bag.stat().st_size / 1e6:.0f} MB, {counts['clouds']} clouds)")
+        if args.scene == "rocks":
+            bench_features.write_bag(bag, bench_features.make_frames(16, 100_000), args.frames)
+        else:  # clouds at 10 Hz: 10 frames a second of bag, about 1.5 MB each
+            bench_ingest.write_bag(bag, args.frames * 1.5)
+        print(f"wrote {bag} ({bag.stat().st_size / 1e6:.0f} MB)")
     stores = {name: work / f"store-{name}" for name in ("one", "batches")}
     for store in stores.values():
         shutil.rmtree(store, ignore_errors=True)
