@@ -89,12 +89,39 @@ def _moving_camera(bag: Path, out: Path) -> Path:
     return out
 
 
+def _cloud_twice(bag: Path, out: Path, which: int = 10) -> Path:
+    """``bag`` (rosbag2 MCAP) with its cloud number ``which`` written twice at the same log time, the
+    second copy's points moved 0.3 m up: two frames of one topic and log time that differ."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with Reader(bag) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns: dict[str, Any] = {}
+        n_clouds = 0
+        for con, log_ns, raw in reader.messages():
+            if con.topic not in conns:
+                conns[con.topic] = writer.add_connection(con.topic, con.msgtype, typestore=ts)
+            writer.write(conns[con.topic], log_ns, raw)
+            if con.msgtype == "sensor_msgs/msg/PointCloud2":
+                if n_clouds == which:
+                    msg = ts.deserialize_cdr(raw, con.msgtype)
+                    xyz = np.frombuffer(bytes(msg.data), dtype=np.float32).copy()
+                    xyz = xyz.reshape(-1, msg.point_step // 4)
+                    xyz[:, 1] -= 0.3  # optical frame: y is down
+                    msg.data = xyz.view(np.uint8).reshape(-1)
+                    writer.write(conns[con.topic], log_ns, ts.serialize_cdr(msg, con.msgtype))
+                n_clouds += 1
+    return out
+
+
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("bags")
     result = simulate_experiment(SimConfig(), 3, 4)  # rock4 pushed uphill: it moves
     written = {fmt: write_experiment(result, out / fmt, fmt) for fmt in ("ros1", "ros2-mcap", "mcap")}
     written["moving-camera"] = _moving_camera(written["ros2-mcap"], out / "moving")
+    written["cloud-twice"] = _cloud_twice(written["ros2-mcap"], out / "twice")
     return written
 
 
@@ -159,6 +186,37 @@ def test_recomputed_features_are_those_ingest_computed_while_reading(bags: dict[
     a, b = _feature_tables(tmp_path / "read"), _feature_tables(tmp_path / "later")
     assert a["obstacles"].equals(b["obstacles"])
     assert a["target_points"].equals(b["target_points"])
+    assert "no tf from camera_optical_frame" in str(a["provenance"].column("json")[0])  # frame 0's
+    assert a["provenance"].equals(b["provenance"])  # the same warnings, those of frame 0 included
+
+
+def test_two_frames_of_one_topic_and_log_time_are_each_perceived_as_itself(bags: dict[str, Path],
+                                                                          tmp_path: Path) -> None:
+    """Ingest perceives both messages; recomputing tells them apart by order (one task, and batches of
+    two frames, which may not cut between them)."""
+    bag = bags["cloud-twice"]
+    [read] = ingest([bag], tmp_path / "read", IngestConfig(), perception=PERCEPTION, push=None)
+    assert read.n_frames == 22
+    obstacles = _feature_tables(tmp_path / "read")["obstacles"]
+    by_frame = {i: obstacles.column("frame_index").to_pylist().count(i) for i in (10, 11)}
+    assert by_frame[10] >= 1
+    assert by_frame[11] >= 1
+    for name, kwargs in (("one", {}), ("batches", {"jobs": 2, "frames_per_task": 2})):
+        _decoded(bag, tmp_path / name)
+        result, items = _features(tmp_path / name, **kwargs)
+        assert result.n_frames == 22, name
+        assert (" frames " in " ".join(items)) == (name == "batches")
+        got = _feature_tables(tmp_path / name)
+        assert got["obstacles"].equals(obstacles), name
+
+
+def test_batches_are_about_equal_and_never_cut_between_frames_logged_at_one_time() -> None:
+    from workbench.app.perception import _batch_bounds
+
+    assert _batch_bounds(list(range(21)), 5) == [0, 4, 8, 12, 16, 21]
+    assert _batch_bounds(list(range(10)), 10) == [0, 10]
+    assert _batch_bounds([0, 1, 2, 2, 2, 3, 4, 5], 2) == [0, 2, 5, 6, 8]
+    assert _batch_bounds([7] * 6, 2) == [0, 6]
 
 
 def test_the_moving_camera_bag_tells_a_frame_given_later_transforms_apart(
@@ -169,8 +227,7 @@ def test_the_moving_camera_bag_tells_a_frame_given_later_transforms_apart(
     _features(tmp_path / "right")
     def everything(self: StoredTransforms, frame_index: int, source: FrameSource) -> None:
         del frame_index
-        source.add_transforms([t for _, t in self._rows[self._next:]])
-        self._next = len(self._rows)
+        self.rest(source)
 
     monkeypatch.setattr(StoredTransforms, "until", everything)
     _features(tmp_path / "wrong")
@@ -185,7 +242,7 @@ def test_stored_transforms_reach_a_frame_source_frame_by_frame() -> None:
     t = [Transform(stamp_ns=i, parent_frame="base_link", child_frame="cam",
                    translation_m=(float(i), 0.0, 0.0), rotation_xyzw=(0.0, 0.0, 0.0, 1.0), static=False)
          for i in range(4)]
-    stored = StoredTransforms([(0, t[0]), (0, t[1]), (2, t[2]), (5, t[3])])
+    stored = StoredTransforms.from_transforms([(0, t[0]), (0, t[1]), (2, t[2]), (5, t[3])])
     stored.until(0, source)
     assert source.tf.lookup("base_link", "cam", 10)[0, 3] == 1.0  # the last of the two it has
     stored.until(1, source)
@@ -233,12 +290,12 @@ def test_a_failed_batch_fails_the_runs_features_and_stores_none(bags: dict[str, 
     _decoded(bags["ros1"], tmp_path / "store")
     real = perception._perceive_frames
 
-    def broken(reader: Any, sink: Any, frames: Any, stored: Any, chunk_range: Any = None) -> None:
+    def broken(reader: Any, sink: Any, frames: Any, stored: Any, chunk_range: Any = None, **kw: Any) -> None:
         if frames and frames[0]["frame_index"] > 10:
             from workbench.core import DecodeError
 
             raise DecodeError("frame 11: cannot decode (as a corrupt chunk would)")
-        real(reader, sink, frames, stored, chunk_range)
+        real(reader, sink, frames, stored, chunk_range, **kw)
 
     monkeypatch.setattr(perception, "_perceive_frames", broken)
     monkeypatch.setattr(perception, "run_each", _in_process(perception.run_each))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -261,3 +262,43 @@ def test_real_legacy_tf_bag_relates_the_two_turtles(
     world_t2 = buf.lookup("world", "turtle2", last)
     np.testing.assert_allclose(world_t1 @ turtle2_in_turtle1, world_t2, atol=1e-9)
     assert "carrot" in buf.frames
+
+
+_FRAMES = ("base", "/base", "arm", "camera", "odom")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 40), st.sampled_from(_FRAMES), st.sampled_from(_FRAMES),
+                          st.booleans(), st.sampled_from(["ok", "ok", "ok", "zero", "nan", "inf"]),
+                          st.floats(-3, 3)), min_size=1, max_size=40))
+def test_adding_columns_builds_the_buffer_that_adding_row_by_row_builds(rows: list[Any]) -> None:
+    """Bulk add (stored tf rows) and one add per row: the same lookups everywhere, the same refusals."""
+    transforms = []
+    for stamp, parent, child, static, kind, x in rows:
+        q = {"ok": (0.0, math.sin(x / 2), 0.0, math.cos(x / 2)), "zero": (0.0, 0.0, 0.0, 0.0),
+             "nan": (math.nan, 0.0, 0.0, 1.0), "inf": Q_IDENTITY}[kind]
+        xyz = (math.inf if kind == "inf" else x, 0.5, -x)
+        transforms.append(_tf(parent, child, xyz, q, stamp_ns=stamp * 5, static=static))
+    one_by_one, refused_one = TransformBuffer(), []
+    for i, t in enumerate(transforms):
+        try:
+            one_by_one.add(t)
+        except DecodeError as err:
+            refused_one.append((i, str(err)))
+    bulk = TransformBuffer()
+    refused = bulk.add_columns([t.stamp_ns for t in transforms], [t.parent_frame for t in transforms],
+                               [t.child_frame for t in transforms], [t.static for t in transforms],
+                               np.array([t.translation_m for t in transforms]),
+                               np.array([t.rotation_xyzw for t in transforms]))
+    assert [(i, str(err)) for i, _, err in refused] == refused_one
+    assert bulk.frames == one_by_one.frames
+    for a in sorted(one_by_one.frames):
+        for b in sorted(one_by_one.frames):
+            for at in (-3, 0, 7, 12, 199, 500):
+                try:
+                    want = one_by_one.lookup(a, b, at)
+                except DecodeError as err:
+                    with pytest.raises(DecodeError, match=re.escape(str(err))):
+                        bulk.lookup(a, b, at)
+                    continue
+                assert np.array_equal(bulk.lookup(a, b, at), want)

@@ -80,3 +80,12 @@ def test_an_added_column_must_be_nullable_and_not_newer_than_its_table() -> None
         TableSchema("t", 2, "", "run", (Column("a", pa.int32(), ""), Column("b", pa.int32(), "", since=2)))
     with pytest.raises(ValueError, match="must be nullable"):
         TableSchema("t", 1, "", "run", (Column("b", pa.int32(), "", nullable=True, since=2),))
+
+
+def test_an_older_version_that_changed_more_than_adding_columns_is_still_refused() -> None:
+    """replays version 2 declares no column added ``since`` it: a version 1 unit is refused by name."""
+    assert TABLES["replays"].version == 2
+    assert not TABLES["replays"].readable_from(1)
+    assert TABLES["tf"].readable_from(1)
+    assert not TABLES["tf"].readable_from(0)
+    assert not TABLES["tf"].readable_from(True)

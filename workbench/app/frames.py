@@ -14,6 +14,7 @@ the stored target points that replay builds its cloud twin from all go through t
 from __future__ import annotations
 
 import dataclasses
+from collections import deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -83,6 +84,12 @@ class FrameSource:
             except DecodeError as err:
                 self.health.warn(f"tf {t.parent_frame} -> {t.child_frame} ignored: {err}")
 
+    def add_columns(self, stamps: Sequence[int], parents: Sequence[str], children: Sequence[str],
+                    static: Sequence[bool], translations: npt.ArrayLike, rotations: npt.ArrayLike) -> None:
+        """:meth:`add_transforms` of transforms given as columns (stored tf rows), in row order."""
+        for _, t, err in self.tf.add_columns(stamps, parents, children, static, translations, rotations):
+            self.health.warn(f"tf {t.parent_frame} -> {t.child_frame} ignored: {err}")
+
     def robot_matrix(self, frame_id: str, stamp_ns: int) -> FloatArray:
         """4x4 matrix taking points of ``frame_id`` at ``stamp_ns`` into the robot frame."""
         robot = self.frames.robot_frame
@@ -117,8 +124,11 @@ def read_frames(reader: Any, source: FrameSource, frames: Sequence[Mapping[str, 
     open bag ``reader``, in log-time order, each with its frame row; with ``tf`` the bag's tf goes
     into ``source`` on the way (without, the caller gives ``source`` the run's stored transforms).
     Only ``chunk_range`` of the bag is read when given. A message that no longer decodes is left out
-    (it did not decode at ingest either)."""
-    by_log = {(f["topic"], f["log_time_ns"]): f for f in frames}
+    (it did not decode at ingest either). Frames of one topic logged at the same time are told apart
+    by their order: the first such message that decodes is the first of those frames."""
+    by_log: dict[tuple[str, int], deque[Mapping[str, Any]]] = {}
+    for f in sorted(frames, key=lambda f: int(f["frame_index"])):
+        by_log.setdefault((f["topic"], f["log_time_ns"]), deque()).append(f)
     topics = {f["topic"] for f in frames}
     connections: tuple[Connection, ...] = reader.connections
     types = MessageTypes(connections)
@@ -132,14 +142,14 @@ def read_frames(reader: Any, source: FrameSource, frames: Sequence[Mapping[str, 
             if kind.kind == "tf":
                 source.add_transforms(kind.decode(msg, types))  # type: ignore[arg-type]
                 continue
-            frame = by_log.get((msg.connection.topic, msg.log_time_ns))
-            if frame is None:
+            waiting = by_log.get((msg.connection.topic, msg.log_time_ns))
+            if not waiting:
                 continue  # not a stored frame (it did not decode at ingest)
             cloud = kind.decode_geometry(msg, types)
         except DecodeError:
             continue
         assert isinstance(cloud, PointCloud)
-        yield frame, cloud
+        yield waiting.popleft(), cloud
 
 
 def transform_buffer(rows: Iterable[Mapping[str, Any]]) -> TransformBuffer:

@@ -29,17 +29,18 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import pyarrow as pa
 
 from workbench.app.config import FRAMES_PER_TASK_DEFAULT
 from workbench.app.faults import SkippedRun, fault_reason, skipped_from
 from workbench.app.frames import FramesConfig, FrameSource, perceive, read_frames
 from workbench.app.runloop import run_each
 from workbench.app.runsink import one_line
-from workbench.core import WorkbenchError, config_hash, load_config
+from workbench.core import StoreError, WorkbenchError, config_hash, load_config
 from workbench.decode import PointCloud, Transform
 from workbench.features import LABEL_GROUND, FeatureConfig, FrameFeatures, load_compiled_kernels
 from workbench.io import ChunkRange, Health, open_bag
-from workbench.store import TABLES, PartWriter, RunWriter, Store, sql_string
+from workbench.store import TABLES, PartWriter, RunWriter, Store
 
 __all__ = [
     "FRAMES_PER_TASK",
@@ -349,10 +350,15 @@ def skipped_features(results: Sequence[FeatureRunResult]) -> tuple[SkippedRun, .
 class StoredTransforms:
     """A run's transforms as ingest stored them, each with the number of frames read before it: fed to
     a :class:`FrameSource` frame by frame, they give every frame the transforms ingest's features had
-    when they perceived it, whichever frame a task starts at."""
+    when they perceived it, whichever frame a task starts at. Rows are added in bulk
+    (:meth:`workbench.decode.TransformBuffer.add_columns`), so a batch late in a long run pays little
+    for the transforms of the frames before it."""
 
-    def __init__(self, rows: list[tuple[int, Transform]]) -> None:
-        self._rows = rows
+    _NAMES = ("stamp_ns", "parent_frame", "child_frame", "static")
+
+    def __init__(self, before: npt.NDArray[np.int64], columns: dict[str, Any]) -> None:
+        self._before = before
+        self._columns = columns
         self._next = 0
 
     @staticmethod
@@ -370,50 +376,78 @@ class StoredTransforms:
         if not cls.stored(store, run_id):
             return None
         t = store.table("tf", [run_id])
-        before = t.column("frames_before").to_numpy(zero_copy_only=False)
         if t.column("frames_before").null_count:
             return None
-        keep = np.flatnonzero(before < stop) if stop is not None else np.arange(t.num_rows)
-        names = ("stamp_ns", "parent_frame", "child_frame", "static", "tx", "ty", "tz", "qx", "qy", "qz",
-                 "qw")
-        cols = {name: t.column(name).to_pylist() for name in names}
-        rows = [(int(before[i]), Transform(
-            stamp_ns=cols["stamp_ns"][i], parent_frame=cols["parent_frame"][i],
-            child_frame=cols["child_frame"][i],
-            translation_m=(cols["tx"][i], cols["ty"][i], cols["tz"][i]),
-            rotation_xyzw=(cols["qx"][i], cols["qy"][i], cols["qz"][i], cols["qw"][i]),
-            static=bool(cols["static"][i]))) for i in keep.tolist()]
-        return cls(rows)
+        before = t.column("frames_before").to_numpy().astype(np.int64)
+        if before.size and np.any(np.diff(before) < 0):  # not in read order: not as ingest wrote it
+            return None
+        n = int(np.searchsorted(before, stop - 1, side="right")) if stop is not None else before.size
+        t = t.slice(0, n)
+        columns: dict[str, Any] = {name: t.column(name).to_pylist() for name in cls._NAMES}
+        columns["translations"] = np.column_stack([t.column(c).to_numpy() for c in ("tx", "ty", "tz")])
+        columns["rotations"] = np.column_stack([t.column(c).to_numpy() for c in ("qx", "qy", "qz", "qw")])
+        return cls(before[:n], columns)
+
+    @classmethod
+    def from_transforms(cls, rows: Sequence[tuple[int, Transform]]) -> StoredTransforms:
+        """Transforms given as (frames read before it, transform) pairs in read order."""
+        columns: dict[str, Any] = {"stamp_ns": [t.stamp_ns for _, t in rows],
+                                   "parent_frame": [t.parent_frame for _, t in rows],
+                                   "child_frame": [t.child_frame for _, t in rows],
+                                   "static": [t.static for _, t in rows],
+                                   "translations": np.array([t.translation_m for _, t in rows]),
+                                   "rotations": np.array([t.rotation_xyzw for _, t in rows])}
+        columns["translations"] = columns["translations"].reshape(-1, 3)
+        columns["rotations"] = columns["rotations"].reshape(-1, 4)
+        return cls(np.array([b for b, _ in rows], dtype=np.int64), columns)
+
+    def __len__(self) -> int:
+        return int(self._before.size)
 
     def until(self, frame_index: int, source: FrameSource) -> None:
         """Give ``source`` every transform read before frame ``frame_index`` that it lacks."""
-        rows, i = self._rows, self._next
-        while i < len(rows) and rows[i][0] <= frame_index:
-            i += 1
+        i = int(np.searchsorted(self._before, frame_index, side="right"))
         if i > self._next:
-            source.add_transforms([t for _, t in rows[self._next:i]])
+            self._feed(self._next, i, source)
             self._next = i
+
+    def rest(self, source: FrameSource) -> None:
+        """Give ``source`` the transforms it lacks, those read after the last frame too (so their
+        warnings are the features' as in ingest)."""
+        if self._next < len(self):
+            self._feed(self._next, len(self), source)
+            self._next = len(self)
+
+    def _feed(self, lo: int, hi: int, source: FrameSource) -> None:
+        c = self._columns
+        source.add_columns(c["stamp_ns"][lo:hi], c["parent_frame"][lo:hi], c["child_frame"][lo:hi],
+                           c["static"][lo:hi], c["translations"][lo:hi], c["rotations"][lo:hi])
 
 
 def _perceive_frames(reader: Any, sink: FeatureSink, frames: Sequence[dict[str, Any]],
-                     stored: StoredTransforms | None, chunk_range: ChunkRange | None = None) -> None:
+                     stored: StoredTransforms | None, chunk_range: ChunkRange | None = None, *,
+                     last: bool = True) -> None:
     """The stored ``frames`` read again from ``reader`` into ``sink``; their transforms from ``stored``
-    (else from the bag's tf, read on the way)."""
+    (else from the bag's tf, read on the way), and with ``last`` (the run's last frames) also those
+    stored after them."""
     for frame, cloud in read_frames(reader, sink.source, frames, tf=stored is None, chunk_range=chunk_range):
         index = int(frame["frame_index"])
         if stored is not None:
             stored.until(index, sink.source)
         sink.add_cloud(index, int(frame["stamp_ns"]), str(frame["topic"]), cloud)
+    if stored is not None and last:
+        stored.rest(sink.source)
 
 
 def _frames_of(store: Store, run_id: str, first: int | None = None, stop: int | None = None
                ) -> list[dict[str, Any]]:
-    where = f"run_id = {sql_string(run_id)}"
+    """The stored frames of ``run_id`` (``first`` to ``stop - 1`` only, when given) in index order:
+    read from the run's own file (not through the query views, which see the whole store)."""
+    t = store.table("frames", [run_id]).select(["frame_index", "topic", "stamp_ns", "log_time_ns"])
     if first is not None and stop is not None:
-        where += f" AND frame_index >= {int(first)} AND frame_index < {int(stop)}"
-    rows: list[dict[str, Any]] = store.query(
-        f"SELECT frame_index, topic, stamp_ns, log_time_ns FROM frames WHERE {where} ORDER BY frame_index"
-    ).to_pylist()
+        index = t.column("frame_index").to_numpy()
+        t = t.filter(pa.array((index >= first) & (index < stop)))
+    rows: list[dict[str, Any]] = sorted(t.to_pylist(), key=lambda r: int(r["frame_index"]))
     return rows
 
 
@@ -426,8 +460,7 @@ def _features_for_run(store: Store, run_id: str, *, known: list[str], config: Pe
         return FeatureRunResult(run_id, "failed", f"no run {run_id!r} in {store.root}")
     if store.has_run(run_id, scope_key=config.key) and not force:
         return FeatureRunResult(run_id, "exists", f"features for config {config.key} already stored")
-    rid = sql_string(run_id)
-    [row] = store.query(f"SELECT source_path, size_bytes FROM runs WHERE run_id = {rid}").to_pylist()
+    [row] = store.table("runs", [run_id]).select(["source_path", "size_bytes"]).to_pylist()
     source = Path(str(row["source_path"]))
     if not source.exists():
         return FeatureRunResult(run_id, "failed", f"{source}: source of run {run_id} not found")
@@ -515,7 +548,8 @@ def features_batch(task: FeatureBatch) -> FeatureBatchResult:
 
     try:
         store = Store.open(task.store_root, readonly=True)
-        stored = StoredTransforms.of(store, task.run_id, task.stop)
+        last = task.index == task.count - 1
+        stored = StoredTransforms.of(store, task.run_id, None if last else task.stop)
         if stored is None:
             return result(error=f"run {task.run_id}: its transforms were stored before version 2 of the tf "
                           "table; compute its features in one task")
@@ -526,7 +560,7 @@ def features_batch(task: FeatureBatch) -> FeatureBatchResult:
             health = reader.health
             with PartWriter(task.directory, scope="features") as part:
                 sink = FeatureSink(task.config, lambda: part, health)
-                _perceive_frames(reader, sink, frames, stored, task.chunk_range)
+                _perceive_frames(reader, sink, frames, stored, task.chunk_range, last=last)
                 sink.drain()
             return result(n_frames=sink.n_frames, n_obstacles=sink.n_obstacles, target=sink.has_target,
                           warnings=tuple(health.warnings))
@@ -534,6 +568,23 @@ def features_batch(task: FeatureBatch) -> FeatureBatchResult:
         return result(error=one_line(str(err)))
     except OSError as err:
         return result(error=one_line(f"{task.source}: {err.strerror or err}"))
+
+
+def _batch_bounds(log_times: Sequence[int], frames_per_task: int) -> list[int]:
+    """Where the batches of frames (their log times, in frame order) start, and the end: about equal
+    batches of at most about ``frames_per_task`` frames, never cut between frames logged at the same
+    time (a reader tells those apart only by their order, so they stay in one batch)."""
+    n = len(log_times)
+    count = -(-n // frames_per_task)
+    bounds = [0]
+    for i in range(1, count):
+        b = max(i * n // count, bounds[-1] + 1)
+        while b < n and log_times[b] == log_times[b - 1]:
+            b += 1
+        if b < n:
+            bounds.append(b)
+    bounds.append(n)
+    return bounds
 
 
 class _BatchPlan:
@@ -575,15 +626,17 @@ class _BatchPlan:
                 return None
             with ExitStack() as local:  # the unit's lock and staging are held until the merge
                 writer = local.enter_context(store.begin_run(run_id, scope_key=config.key, force=True))
-                n = len(frames)
-                count = -(-n // frames_per_task)
+                bounds = _batch_bounds([int(log_ns) for _, log_ns in frames], frames_per_task)
+                count = len(bounds) - 1
                 batches = []
                 for i in range(count):
-                    lo, hi = i * n // count, (i + 1) * n // count
+                    lo, hi = bounds[i], bounds[i + 1]
                     times = [int(log_ns) for _, log_ns in frames[lo:hi]]
                     start, end = min(times), max(times)
                     covering = [r for r in ranges if r.end_ns is not None and r.start_ns is not None
                                 and r.end_ns >= start and r.start_ns <= end]
+                    if not covering:  # the index does not hold these frames' times: read the run whole
+                        return None
                     keys = tuple(k for r in covering for k in (r.keys or ()))
                     chunk_range = ChunkRange(i, count, keys, sum(r.size_bytes for r in covering),
                                              min(r.start_ns for r in covering if r.start_ns is not None),
@@ -615,16 +668,21 @@ class _BatchPlan:
             writer.abort()
             return FeatureRunResult(self.run_id, "failed", failed.error,
                                     seconds=time.perf_counter() - self.t0)
-        for part in parts:
-            writer.append_part(part.directory, tables=("obstacles",))
-        last = next((p for p in reversed(parts) if p.target), None)
-        if last is not None:
-            writer.append_part(last.directory, tables=("target_points",))
         warnings = list(dict.fromkeys(w for p in parts for w in p.warnings))
         n_frames = sum(p.n_frames for p in parts)
         n_obstacles = sum(p.n_obstacles for p in parts)
-        writer.set_provenance(feature_config=dataclasses.asdict(self.config), n_frames=n_frames,
-                              n_obstacles=n_obstacles, source_path=str(self.source), warnings=warnings)
-        writer.commit()
+        try:
+            for part in parts:
+                writer.append_part(part.directory, tables=("obstacles",))
+            last = next((p for p in reversed(parts) if p.target), None)
+            if last is not None:
+                writer.append_part(last.directory, tables=("target_points",))
+            writer.set_provenance(feature_config=dataclasses.asdict(self.config), n_frames=n_frames,
+                                  n_obstacles=n_obstacles, source_path=str(self.source), warnings=warnings)
+            writer.commit()
+        except StoreError as err:  # the merge could not be written (a full disk): this run's failure
+            writer.abort()
+            return FeatureRunResult(self.run_id, "failed", one_line(str(err)),
+                                    seconds=time.perf_counter() - self.t0)
         return FeatureRunResult(self.run_id, "computed", "; ".join(warnings), n_frames, n_obstacles,
                                 time.perf_counter() - self.t0)

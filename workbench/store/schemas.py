@@ -107,8 +107,14 @@ class TableSchema:
 
     def readable_from(self, version: object) -> bool:
         """Whether a unit that stores this table in ``version`` can be read: this version, or an older
-        one that lacks only columns added since (read as nulls)."""
-        return version == self.version or (isinstance(version, int) and 1 <= version < self.version)
+        one when every version since came with added columns only (read as nulls; a version that
+        changed anything else declares no column ``since`` it, and older units are refused)."""
+        if version == self.version:
+            return True
+        if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version < self.version:
+            return False
+        added = {c.since for c in self.columns}
+        return all(v in added for v in range(version + 1, self.version + 1))
 
     def upgrade(self, data: pa.Table, version: int) -> pa.Table:
         """Rows stored in table ``version`` with the columns added since then, as nulls."""
